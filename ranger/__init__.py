@@ -1,0 +1,1 @@
+"""RANGER navigation library."""

@@ -1,0 +1,314 @@
+"""The `ranger` command line."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import warnings
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from ranger.envs.sim.env import SimWorld
+    from ranger.envs.sim.scene import Scene
+
+app = typer.Typer(
+    help="RANGER: zero-shot object navigation from a monocular RGB camera.", no_args_is_help=True
+)
+sim_app = typer.Typer(
+    help="The built-in indoor simulator.", no_args_is_help=True, pretty_exceptions_show_locals=False
+)
+app.add_typer(sim_app, name="sim")
+
+SeedOpt = Annotated[int, typer.Option(help="Scene seed of the procedural apartment.")]
+RoomsOpt = Annotated[
+    int | None, typer.Option("--rooms", help="Number of rooms (3-8); default drawn from the seed.")
+]
+SceneOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--scene", help="Load a scene file (scene.json or its folder) instead of generating."
+    ),
+]
+WidthOpt = Annotated[int, typer.Option(help="Image width in pixels.")]
+HeightOpt = Annotated[int, typer.Option(help="Image height in pixels.")]
+
+
+@app.callback()
+def _main() -> None:
+    # numba probes TBB first and warns that this machine's is too old; it then uses OpenMP
+    warnings.filterwarnings("ignore", message=".*TBB threading layer.*")
+
+
+def _fail(msg: str) -> typer.Exit:
+    typer.secho(f"error: {msg}", err=True, fg=typer.colors.RED)
+    return typer.Exit(2)
+
+
+def _scene(seed: int, rooms: int | None, scene_path: Path | None) -> Scene:
+    from ranger.envs.sim.config import SceneConfig
+    from ranger.envs.sim.generator import generate_scene
+    from ranger.envs.sim.scene_io import SceneFormatError, load_scene
+
+    if scene_path is not None:
+        try:
+            return load_scene(scene_path)
+        except SceneFormatError as e:
+            raise _fail(str(e)) from None
+    try:
+        return generate_scene(SceneConfig(seed=seed, num_rooms=rooms))
+    except ValueError as e:
+        raise _fail(str(e)) from None
+
+
+def _world(
+    seed: int, rooms: int | None, scene_path: Path | None, width: int = 640, height: int = 480
+) -> SimWorld:
+    from ranger.envs.sim.config import CameraConfig, SimConfig
+    from ranger.envs.sim.env import SimWorld
+
+    try:
+        cam = CameraConfig(width, height)
+        cam.intrinsics()
+    except ValueError as e:
+        raise _fail(str(e)) from None
+    return SimWorld(_scene(seed, rooms, scene_path), SimConfig(camera=cam))
+
+
+def _write_png(path: Path, rgb: np.ndarray) -> None:
+    import cv2
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise _fail(f"could not encode {path}")
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(buf.tobytes())
+    tmp.replace(path)
+
+
+def _object_table(world: SimWorld) -> str:
+    from ranger.envs.sim.categories import OBJECTNAV_CATEGORIES
+
+    lines = [f"{'id':>4}  {'category':<12} {'room':<12} {'x_m':>6} {'y_m':>6} {'z_m':>5}"]
+    rooms = world.scene.rooms
+    for o in world.scene.objects:
+        if o.category in OBJECTNAV_CATEGORIES:
+            room = rooms[o.room_id].type.value if 0 <= o.room_id < len(rooms) else "-"
+            x, y, z = o.center
+            lines.append(f"{o.id:>4}  {o.category:<12} {room:<12} {x:6.2f} {y:6.2f} {z:5.2f}")
+    return "\n".join(lines)
+
+
+@sim_app.command("render")
+def sim_render(
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("view.png"),
+    seed: SeedOpt = 0,
+    rooms: RoomsOpt = None,
+    scene: SceneOpt = None,
+    x: Annotated[
+        float | None, typer.Option(help="Camera x in meters (default: looking at an object).")
+    ] = None,
+    y: Annotated[float | None, typer.Option(help="Camera y in meters.")] = None,
+    yaw_deg: Annotated[float, typer.Option(help="Heading, degrees CCW from +x.")] = 0.0,
+    pitch_deg: Annotated[float, typer.Option(help="Camera pitch, degrees (up positive).")] = 0.0,
+    target: Annotated[str, typer.Option(help="Category to look at when no pose is given.")] = "bed",
+    width: WidthOpt = 640,
+    height: HeightOpt = 480,
+) -> None:
+    """Write a PNG of one camera view."""
+    from ranger.envs.sim.agent import AgentState
+    from ranger.envs.sim.views import look_at_object
+
+    world = _world(seed, rooms, scene, width, height)
+    if (x is None) != (y is None):
+        raise _fail("give both --x and --y, or neither")
+    state: AgentState | None
+    if x is not None and y is not None:
+        state = AgentState(x, y, math.radians(yaw_deg), math.radians(pitch_deg))
+    else:
+        objs = world.scene.objects_of(target) or tuple(
+            o for o in world.scene.objects if not o.is_structure
+        )
+        state = next((s for o in objs if (s := look_at_object(world, o)) is not None), None)
+        if state is None:
+            raise _fail(f"no view of a {target} found; give --x/--y")
+    _write_png(
+        out, world.renderer.render(state.T_world_cam(world.config.agent.camera_height_m)).rgb
+    )
+    typer.echo(
+        f"wrote {out} from x={state.x_m:.2f} y={state.y_m:.2f} yaw={math.degrees(state.yaw_rad):.0f} deg"
+    )
+
+
+@sim_app.command("map")
+def sim_map(
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("map.png"),
+    seed: SeedOpt = 0,
+    rooms: RoomsOpt = None,
+    scene: SceneOpt = None,
+    px_per_m: Annotated[float, typer.Option(help="Pixels per meter.")] = 40.0,
+) -> None:
+    """Write a top-down map: rooms, free space, objects."""
+    from ranger.envs.sim.topdown import render_topdown
+
+    world = _world(seed, rooms, scene, 64, 48)
+    _write_png(out, render_topdown(world.scene, world.navgrid, px_per_m))
+    typer.echo(f"wrote {out}")
+    typer.echo(_object_table(world))
+
+
+@sim_app.command("export")
+def sim_export(
+    out: Annotated[
+        Path, typer.Option(help="Folder to write scene.json and scene.ply into.")
+    ] = Path("scene"),
+    seed: SeedOpt = 0,
+    rooms: RoomsOpt = None,
+) -> None:
+    """Export a generated scene to the on-disk scene format."""
+    from ranger.envs.sim.scene_io import save_scene
+
+    path = save_scene(_scene(seed, rooms, None), out)
+    typer.echo(f"wrote {path}")
+
+
+@sim_app.command("episodes")
+def sim_episodes(
+    out: Annotated[Path, typer.Option(help="JSON file to write.")] = Path("episodes.json"),
+    seed: SeedOpt = 0,
+    rooms: RoomsOpt = None,
+    scene: SceneOpt = None,
+    count: Annotated[int, typer.Option(help="Number of episodes.")] = 10,
+    episode_seed: Annotated[int, typer.Option(help="Seed of the episode sampler.")] = 0,
+) -> None:
+    """Generate ObjectNav episodes for a scene."""
+    from ranger.envs.sim.episodes import SceneRef, generate_episodes, save_episodes
+
+    if count < 1:
+        raise _fail("--count must be >= 1")
+    world = _world(seed, rooms, scene, 64, 48)
+    ref = SceneRef(path=str(scene)) if scene else SceneRef(seed=seed, num_rooms=rooms)
+    try:
+        eps = generate_episodes(world, ref, count, episode_seed)
+    except ValueError as err:
+        raise _fail(str(err)) from None
+    save_episodes(out, eps)
+    for e in eps:
+        typer.echo(
+            f"{e.episode_id}  {e.category:<11} start=({e.start_x_m:.2f}, {e.start_y_m:.2f})  geodesic={e.geodesic_distance_m:.2f} m"
+        )
+    typer.echo(f"wrote {out}")
+
+
+@sim_app.command("video")
+def sim_video(
+    out: Annotated[Path, typer.Option(help="MP4 to write (poses go to <name>.poses.json).")] = Path(
+        "tour.mp4"
+    ),
+    seed: SeedOpt = 0,
+    rooms: RoomsOpt = None,
+    scene: SceneOpt = None,
+    width: WidthOpt = 640,
+    height: HeightOpt = 480,
+    fps: Annotated[float, typer.Option(help="Frames per second.")] = 10.0,
+    max_duration_s: Annotated[float, typer.Option(help="Longest tour, seconds.")] = 90.0,
+    min_duration_s: Annotated[float, typer.Option(help="Shortest tour, seconds.")] = 30.0,
+    camera_height_m: Annotated[
+        float | None, typer.Option(help="Camera height of the person filming (default: robot's).")
+    ] = None,
+    tour_seed: Annotated[int, typer.Option(help="Seed of the tour.")] = 0,
+) -> None:
+    """Write a human-like traversal video of a scene with its true camera poses."""
+    from ranger.envs.sim.video import TourConfig, plan_tour, write_tour_video
+
+    if not 0 < min_duration_s <= max_duration_s:
+        raise _fail("need 0 < --min-duration-s <= --max-duration-s")
+    if fps <= 0:
+        raise _fail("--fps must be positive")
+    world = _world(seed, rooms, scene, width, height)
+    cfg = TourConfig(
+        fps=fps,
+        min_duration_s=min_duration_s,
+        max_duration_s=max_duration_s,
+        camera_height_m=camera_height_m,
+        seed=tour_seed,
+    )
+    poses = plan_tour(world, cfg)
+
+    def progress(i: int, n: int) -> None:
+        if i % 50 == 0 or i == n:
+            typer.echo(f"  frame {i}/{n}", err=True)
+
+    try:
+        js = write_tour_video(world, poses, out, fps, progress)
+    except (OSError, ValueError) as err:
+        raise _fail(str(err)) from None
+    typer.echo(f"wrote {out} ({len(poses)} frames, {len(poses) / fps:.1f} s) and {js}")
+
+
+@sim_app.command("bench")
+def sim_bench(
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Write the results to this JSON file.")
+    ] = None,
+    rooms: Annotated[int, typer.Option("--rooms", help="Rooms of the benchmark apartment.")] = 6,
+    seeds: Annotated[int, typer.Option(help="Scenes to build.")] = 5,
+    renders: Annotated[int, typer.Option(help="Renders per resolution.")] = 40,
+) -> None:
+    """Measure scene build and render times on this machine."""
+    from ranger.envs.sim.bench import run_bench
+
+    res = run_bench(rooms, seeds, renders)
+    width = max(len(k) for k in res)
+    for k, v in res.items():
+        typer.echo(f"{k:<{width}}  {v:.1f}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(res, indent=1))
+        typer.echo(f"wrote {json_out}")
+
+
+@app.command("demo")
+def demo(
+    out: Annotated[Path, typer.Option(help="Folder for the demo's images.")] = Path("out/demo"),
+    seed: SeedOpt = 0,
+    rooms: RoomsOpt = None,
+) -> None:
+    """Build an apartment, render what the robot sees and print where the objects are."""
+    from ranger.envs.sim.categories import OBJECTNAV_CATEGORIES
+    from ranger.envs.sim.topdown import render_topdown
+    from ranger.envs.sim.views import look_at_object
+
+    world = _world(seed, rooms, None)
+    sc = world.scene
+    typer.echo(
+        f"scene {sc.name}: {len(sc.rooms)} rooms ({', '.join(r.type.value for r in sc.rooms)}), {len(sc.triangles)} triangles"
+    )
+    _write_png(out / "map.png", render_topdown(sc, world.navgrid))
+    for cat in OBJECTNAV_CATEGORIES:
+        objs = sc.objects_of(cat)
+        state = next((s for o in objs if (s := look_at_object(world, o)) is not None), None)
+        if state is not None:
+            _write_png(
+                out / f"view_{cat}.png",
+                world.renderer.render(state.T_world_cam(world.config.agent.camera_height_m)).rgb,
+            )
+    typer.echo(_object_table(world))
+    typer.echo(f"images in {out}/ (map.png, view_<category>.png)")
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Environments: where frames come from and where actions go."""

@@ -1,0 +1,1 @@
+"""The built-in indoor simulator: procedural apartments, CPU ray-cast rendering, agent."""

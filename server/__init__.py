@@ -1,0 +1,1 @@
+"""MCP server assembly, settings and transports."""
