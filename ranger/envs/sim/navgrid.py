@@ -88,8 +88,11 @@ class NavGrid:
         return field
 
     def field_at(self, field: np.ndarray, x_m: float, y_m: float) -> float:
-        """Value of a distance field at a world point (nearest navigable cell within 2 cells)."""
+        """Value of a distance field at a world point: its cell's value, or off the navigable
+        cells, the nearest finite cell within 2 cells plus the distance to it (else inf)."""
         r, c = self.to_cell(x_m, y_m)
+        if self.in_bounds(r, c) and math.isfinite(field[r, c]):
+            return float(field[r, c])
         best = math.inf
         for dr in range(-2, 3):
             for dc in range(-2, 3):
@@ -97,9 +100,7 @@ class NavGrid:
                 if self.in_bounds(rr, cc) and math.isfinite(field[rr, cc]):
                     cx, cy = self.to_world(rr, cc)
                     best = min(
-                        best,
-                        float(field[rr, cc])
-                        + math.hypot(float(cx) - x_m, float(cy) - y_m) * (dr != 0 or dc != 0),
+                        best, float(field[rr, cc]) + math.hypot(float(cx) - x_m, float(cy) - y_m)
                     )
         return best
 

@@ -176,7 +176,7 @@ def plan_tour(world: SimWorld, config: TourConfig = TourConfig()) -> list[TourPo
             if d < 1e-6:
                 continue
             turn_to(math.atan2(wp[1] - y, wp[0] - x))
-            n = max(1, int(d / step))
+            n = max(1, math.ceil(d / step))
             sx, sy = x, y
             for k in range(1, n + 1):
                 if len(poses) >= max_frames:

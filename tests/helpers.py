@@ -1,0 +1,47 @@
+"""Hand-built scenes for tests."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ranger.envs.sim.materials import BASE_MATERIALS
+from ranger.envs.sim.scene import Scene, SceneObject, vec3
+
+
+def box_room_scene(size: tuple[float, float, float] = (4.0, 3.0, 2.5)) -> Scene:
+    """A closed box room [0, sx] x [0, sy] x [0, sz] built from inward-facing quads; each of the
+    six faces is its own instance (0 floor, 1 ceiling, 2 wall x=0, 3 wall x=sx, 4 y=0, 5 y=sy)."""
+    sx, sy, sz = size
+    corners = np.array(
+        [[x, y, z] for z in (0, sz) for y in (0, sy) for x in (0, sx)], dtype=np.float64
+    )
+    quads = {
+        "floor": (0, 1, 3, 2),
+        "ceiling": (4, 6, 7, 5),
+        "x0": (0, 2, 6, 4),
+        "x1": (1, 5, 7, 3),
+        "y0": (0, 4, 5, 1),
+        "y1": (2, 3, 7, 6),
+    }
+    tris, inst = [], []
+    for k, (a, b, c, d) in enumerate(quads.values()):
+        tris += [[a, b, c], [a, c, d]]
+        inst += [k, k]
+    cats = ["floor", "ceiling", "wall", "wall", "wall", "wall"]
+    objects = []
+    for k, cat in enumerate(cats):
+        pts = corners[list(quads.values())[k], :]
+        objects.append(
+            SceneObject(k, cat, -1, vec3(pts.min(0)), vec3(pts.max(0)), ((2 * k, 2 * k + 2),))
+        )
+    return Scene(
+        corners,
+        np.asarray(tris, dtype=np.int32),
+        np.zeros(len(tris), dtype=np.int16),
+        np.asarray(inst, dtype=np.int32),
+        BASE_MATERIALS,
+        tuple(objects),
+        (),
+        (),
+        "box-room",
+    )

@@ -1,0 +1,57 @@
+"""Rendering: analytic depth on a box room, determinism, privileged images."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ranger.camera import CameraIntrinsics, T_world_cam_from_agent
+from ranger.envs.sim.categories import category_id
+from ranger.envs.sim.renderer import Renderer
+from tests.helpers import box_room_scene
+
+
+def test_depth_matches_analytic_box_room() -> None:
+    scene = box_room_scene((4.0, 3.0, 2.5))
+    intr = CameraIntrinsics.from_hfov(160, 120, 79.0)
+    r = Renderer(scene, intr)
+    # camera at (2, 1.5, 0.88) looking along +x: the wall x=4 is 2 m away in z-depth everywhere
+    out = r.render(T_world_cam_from_agent(2.0, 1.5, 0.0, 0.0, 0.88))
+    front = out.instance_ids == 3
+    assert front.sum() > 0.3 * front.size
+    assert np.allclose(out.depth_m[front], 2.0, atol=1e-4)
+    # floor pixels: z-depth = h * fy / (v - cy) for a level camera
+    floor = out.instance_ids == 0
+    v = np.arange(intr.height)[:, None] + 0.5 + np.zeros((1, intr.width))
+    expected = 0.88 * intr.fy / (v - intr.cy)
+    assert floor.sum() > 100
+    assert np.allclose(out.depth_m[floor], expected[floor], rtol=1e-4)
+    assert (out.category_ids[floor] == category_id("floor")).all()
+    # turned 90 degrees left the camera faces the wall y=3, 1.5 m away
+    out = r.render(T_world_cam_from_agent(2.0, 1.5, math.pi / 2, 0.0, 0.88))
+    side = out.instance_ids == 5
+    assert np.allclose(out.depth_m[side], 1.5, atol=1e-4)
+
+
+def test_pitch_moves_the_horizon() -> None:
+    scene = box_room_scene()
+    r = Renderer(scene, CameraIntrinsics.from_hfov(80, 60, 79.0))
+    level = r.render(T_world_cam_from_agent(2.0, 1.5, 0.0, 0.0, 0.88))
+    down = r.render(T_world_cam_from_agent(2.0, 1.5, 0.0, -math.radians(30), 0.88))
+    assert (down.instance_ids == 0).sum() > (level.instance_ids == 0).sum()
+
+
+def test_render_is_deterministic_and_textured(small_world) -> None:  # type: ignore[no-untyped-def]
+    w = small_world
+    rows, cols = np.nonzero(w.navgrid.navigable)
+    x, y = w.navgrid.to_world(rows[len(rows) // 2], cols[len(cols) // 2])
+    T = T_world_cam_from_agent(float(x), float(y), 0.3, 0.0, 0.88)
+    a, b = w.renderer.render(T), w.renderer.render(T)
+    assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth_m, b.depth_m)
+    assert a.rgb.shape == (120, 160, 3) and a.rgb.dtype == np.uint8
+    # a view is not a flat colour: there is texture for feature tracking
+    assert a.rgb.std() > 8
+    assert len(np.unique(a.rgb.reshape(-1, 3), axis=0)) > 500
+    assert np.isfinite(a.depth_m).all()
+    assert (a.instance_ids >= 0).all()

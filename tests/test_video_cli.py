@@ -1,0 +1,111 @@
+"""Traversal videos and the command line."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from ranger.cli import app
+from ranger.envs.sim.video import TourConfig, plan_tour, write_tour_video
+
+
+def test_tour_visits_rooms_smoothly(small_world) -> None:  # type: ignore[no-untyped-def]
+    cfg = TourConfig(min_duration_s=30, max_duration_s=90)
+    poses = plan_tour(small_world, cfg)
+    assert 30 * cfg.fps <= len(poses) <= 90 * cfg.fps
+    visited = {r.id for p in poses for r in small_world.scene.rooms if r.contains(p.x_m, p.y_m)}
+    assert len(visited) == len(small_world.scene.rooms)
+    for a, b in itertools.pairwise(poses):
+        assert math.hypot(b.x_m - a.x_m, b.y_m - a.y_m) <= cfg.speed_m_s / cfg.fps + 1e-6
+        dyaw = abs((b.yaw_rad - a.yaw_rad + math.pi) % (2 * math.pi) - math.pi)
+        assert dyaw <= math.radians(cfg.turn_rate_deg_s) / cfg.fps + 1e-6
+        assert small_world.navgrid.is_navigable(b.x_m, b.y_m)
+    assert plan_tour(small_world, cfg) == poses
+
+
+def test_video_file_and_poses(small_world, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    poses = plan_tour(small_world, TourConfig(min_duration_s=1, max_duration_s=2))
+    js = write_tour_video(small_world, poses, tmp_path / "tour.mp4", fps=10)
+    cap = cv2.VideoCapture(str(tmp_path / "tour.mp4"))
+    n = 0
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        assert frame.shape == (120, 160, 3)
+        n += 1
+    assert n == len(poses) == 20
+    doc = json.loads(js.read_text())
+    assert len(doc["frames"]) == n and doc["intrinsics"]["width"] == 160
+    T0 = np.array(doc["frames"][0]["T_world_cam"]).reshape(4, 4)
+    assert np.allclose(T0, poses[0].T_world_cam(), atol=1e-5)
+    with pytest.raises(ValueError, match="must end in"):
+        write_tour_video(small_world, poses, tmp_path / "tour.gif")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tour.mp4", "tour.poses.json"]
+
+
+def test_cli_commands(tmp_path: Path) -> None:
+    r = CliRunner()
+    res = r.invoke(
+        app,
+        [
+            "sim",
+            "render",
+            "--seed",
+            "1",
+            "--rooms",
+            "4",
+            "--width",
+            "80",
+            "--height",
+            "60",
+            "--target",
+            "toilet",
+            "--out",
+            str(tmp_path / "v.png"),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert cv2.imread(str(tmp_path / "v.png")).shape == (60, 80, 3)
+    res = r.invoke(
+        app, ["sim", "map", "--seed", "1", "--rooms", "4", "--out", str(tmp_path / "m.png")]
+    )
+    assert res.exit_code == 0 and "toilet" in res.output
+    res = r.invoke(
+        app, ["sim", "export", "--seed", "1", "--rooms", "4", "--out", str(tmp_path / "scene")]
+    )
+    assert res.exit_code == 0 and (tmp_path / "scene" / "scene.json").is_file()
+    res = r.invoke(
+        app,
+        [
+            "sim",
+            "episodes",
+            "--scene",
+            str(tmp_path / "scene"),
+            "--count",
+            "3",
+            "--out",
+            str(tmp_path / "e.json"),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert len(json.loads((tmp_path / "e.json").read_text())["episodes"]) == 3
+    # bad input: clear message, non-zero exit, nothing written
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "scene.json").write_text("[]")
+    res = r.invoke(
+        app, ["sim", "map", "--scene", str(tmp_path / "bad"), "--out", str(tmp_path / "never.png")]
+    )
+    assert res.exit_code == 2 and "top level must be an object" in res.output
+    assert not (tmp_path / "never.png").exists()
+    res = r.invoke(app, ["sim", "render", "--rooms", "12"])
+    assert res.exit_code == 2 and "num_rooms" in res.output
+    res = r.invoke(app, ["sim", "render", "--x", "1.0"])
+    assert res.exit_code == 2 and "both --x and --y" in res.output
