@@ -160,7 +160,11 @@ class _RoomPlanner:
         cx, cy = anchor.center[0] - s * dist, anchor.center[1] + c * dist
         yaw = anchor.yaw + turn
         w, d = _rotated_extent(f.width_m, f.depth_m, yaw)
-        if self._fits(Rect(cx - w / 2, cy - d / 2, cx + w / 2, cy + d / 2), margin=0.05):
+        # a negative gap tucks the object under the anchor (a chair at a desk)
+        ignore = [anchor] if gap < 0 else []
+        if self._fits(
+            Rect(cx - w / 2, cy - d / 2, cx + w / 2, cy + d / 2), margin=0.05, ignore=ignore
+        ):
             return self._commit(f, cx, cy, yaw, None)
         return None
 
@@ -229,7 +233,7 @@ def _furnish(planner: _RoomPlanner, room_type: RoomType, has_dining: bool) -> No
     b = BUILDERS
     if room_type == RoomType.BATHROOM:
         if _chance(rng, 0.97):
-            planner.against_wall(b["toilet"](rng))
+            _against_wall_retry(planner, "toilet")
         planner.against_wall(build_sink(rng))
         if _chance(rng, 0.7):
             planner.against_wall(b["bathtub"](rng))
@@ -238,7 +242,7 @@ def _furnish(planner: _RoomPlanner, room_type: RoomType, has_dining: bool) -> No
         if _chance(rng, 0.15):
             planner.corner(b["plant"](rng))
     elif room_type == RoomType.BEDROOM:
-        bed = planner.against_wall(b["bed"](rng), tries=60)
+        bed = _against_wall_retry(planner, "bed")
         if bed is not None:
             for right in (True, False):
                 if _chance(rng, 0.75):
@@ -260,7 +264,7 @@ def _furnish(planner: _RoomPlanner, room_type: RoomType, has_dining: bool) -> No
         if _chance(rng, 0.25):
             planner.against_wall(build_shelf(rng))
     elif room_type == RoomType.LIVING_ROOM:
-        sofa = planner.against_wall(b["sofa"](rng), tries=60) if _chance(rng, 0.95) else None
+        sofa = _against_wall_retry(planner, "sofa") if _chance(rng, 0.95) else None
         if sofa is not None:
             if _chance(rng, 0.8):
                 planner.facing(sofa, b["coffee_table"](rng), gap=0.4, turn=0.0)
@@ -324,10 +328,21 @@ def _furnish(planner: _RoomPlanner, room_type: RoomType, has_dining: bool) -> No
             planner.against_wall(build_shelf(rng))
 
 
+def _against_wall_retry(planner: _RoomPlanner, category: str, builds: int = 4) -> _Placed | None:
+    """Key furniture: redraw the piece (sizes vary) until one fits against a wall."""
+    for _ in range(builds):
+        p = planner.against_wall(BUILDERS[category](planner.rng), tries=40)
+        if p is not None:
+            return p
+    return None
+
+
 def _dining_set(planner: _RoomPlanner, n_chairs: int) -> None:
-    tbl = planner.free(build_table(planner.rng), clearance=0.65)
-    if tbl is not None:
-        planner.around_table(tbl, n_chairs)
+    for clearance in (0.6, 0.5, 0.45):
+        tbl = planner.free(build_table(planner.rng), clearance=clearance)
+        if tbl is not None:
+            planner.around_table(tbl, n_chairs)
+            return
 
 
 def _desk_corner(planner: _RoomPlanner, monitor_p: float = 0.5) -> None:
