@@ -303,6 +303,53 @@ def demo(
     typer.echo(f"images in {out}/ (map.png, view_<category>.png)")
 
 
+@app.command("eval")
+def eval_cmd(
+    preset: Annotated[
+        str, typer.Option(help="Preset: privileged, privileged-nearest-frontier, random.")
+    ] = "privileged",
+    scenes: Annotated[int, typer.Option(help="Scenes (seeds seed .. seed + scenes - 1).")] = 10,
+    episodes_per_scene: Annotated[int, typer.Option(help="Episodes per scene.")] = 5,
+    seed: Annotated[int, typer.Option(help="First scene seed and the episode seed.")] = 0,
+    max_steps: Annotated[
+        int, typer.Option(help="Step limit per episode (paper: 300, Habitat: 500).")
+    ] = 300,
+    width: WidthOpt = 640,
+    height: HeightOpt = 480,
+    json_out: Annotated[
+        Path | None,
+        typer.Option("--json", help="Write the report (with one record per episode) here."),
+    ] = None,
+) -> None:
+    """Run a preset on a seeded ObjectNav episode set and print SR, SPL, SoftSPL, DTG, timings."""
+    from tqdm import tqdm
+
+    from ranger.eval.runner import EpisodeRecord, EvalConfig, format_table, run_eval
+
+    try:
+        cfg = EvalConfig(preset, scenes, episodes_per_scene, seed, max_steps, width, height)
+        bar = tqdm(total=scenes * episodes_per_scene, desc=preset, unit="ep", file=sys.stderr)
+
+        def progress(rec: EpisodeRecord, done: int, total: int) -> None:
+            bar.update(1)
+            bar.set_postfix(sr=f"{rec.success:.0f}", last=rec.category)
+
+        report = run_eval(cfg, progress)
+        bar.close()
+    except ValueError as err:
+        raise _fail(str(err)) from None
+    typer.echo(format_table([report]))
+    typer.echo(
+        "perception: the simulator's semantic sensor with its noise model; metrics from simulator ground truth"
+    )
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = json_out.with_name(f".{json_out.name}.tmp")
+        tmp.write_text(json.dumps(report, indent=1))
+        tmp.replace(json_out)
+        typer.echo(f"wrote {json_out}")
+
+
 def main() -> None:
     try:
         app()

@@ -96,6 +96,11 @@ class SimPrivileged:
     def path_length_m(self) -> float:
         return self._env._path_length_m
 
+    @property
+    def frame_index(self) -> int:
+        """Index of the frame that observe() returns now."""
+        return self._env._frame_index
+
     def render(self) -> RenderOutput:
         """Depth, instance and category images of the current view (same hits as the RGB)."""
         return self._env._render()

@@ -1,0 +1,1 @@
+"""Geometry: camera pose, keyframes and point maps from the camera stream."""

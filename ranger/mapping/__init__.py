@@ -1,0 +1,1 @@
+"""Maps: semantic objects, obstacle / explored / frontier grids, value map."""

@@ -1,0 +1,236 @@
+"""Obstacle, explored and frontier maps from metric point maps.
+
+Grid convention (same as the simulator's): rows along +y, columns along +x, cell (0, 0)
+with its corner at `origin_xy`. Heights are relative to the floor the geometry reports.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ranger.geometry.base import CONFIDENCE_THRESHOLD, GeometryEstimate
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """resolution_m: cell size; size_m: side of the square map centred on the start;
+    obstacle_band_m: heights above the floor that block the robot; floor_tolerance_m:
+    points this close to the floor are floor; min_hits: points needed to call a cell an
+    obstacle; max_range_m: farther points are ignored; frontier_min_cells: smaller
+    frontier clusters are dropped."""
+
+    resolution_m: float = 0.05
+    size_m: float = 40.0
+    obstacle_band_m: tuple[float, float] = (0.08, 1.5)
+    floor_tolerance_m: float = 0.05
+    min_hits: int = 2
+    max_range_m: float = 5.0
+    frontier_min_cells: int = 6
+
+
+@dataclass(frozen=True, eq=False)
+class Frontier:
+    """A frontier cluster: its cells (row, col), size and the target cell nearest its centroid."""
+
+    cells: np.ndarray
+    target_cell: tuple[int, int]
+    target_xy: tuple[float, float]
+
+    @property
+    def size(self) -> int:
+        return len(self.cells)
+
+
+class OccupancyGrids:
+    """Obstacle hit counts, explored cells and robot-footprint free space."""
+
+    def __init__(self, config: GridConfig, center_xy: tuple[float, float]) -> None:
+        self.config = config
+        n = int(math.ceil(config.size_m / config.resolution_m))
+        self.shape = (n, n)
+        half = n * config.resolution_m / 2
+        self.origin_xy = (center_xy[0] - half, center_xy[1] - half)
+        self.obstacle_hits = np.zeros(self.shape, dtype=np.int32)
+        self.explored = np.zeros(self.shape, dtype=bool)
+        self.known_free = np.zeros(self.shape, dtype=bool)
+        self.blocked = np.zeros(self.shape, dtype=bool)  # from collisions
+        self.version = 0  # bumped on every change; caches key on it
+        self._lo = [n, n]  # bounding box (rows, cols) of everything observed so far
+        self._hi = [-1, -1]
+        self._clearance: tuple[int, np.ndarray] | None = None
+
+    def _grow(self, r0: int, c0: int, r1: int, c1: int) -> None:
+        self._lo = [min(self._lo[0], r0), min(self._lo[1], c0)]
+        self._hi = [max(self._hi[0], r1), max(self._hi[1], c1)]
+        self.version += 1
+
+    def window(self, margin_m: float = 1.5) -> tuple[slice, slice]:
+        """Row / column slices around everything observed, plus a margin."""
+        m = int(round(margin_m / self.config.resolution_m))
+        h, w = self.shape
+        if self._hi[0] < 0:
+            return slice(h // 2 - m, h // 2 + m), slice(w // 2 - m, w // 2 + m)
+        return (
+            slice(max(self._lo[0] - m, 0), min(self._hi[0] + m + 1, h)),
+            slice(max(self._lo[1] - m, 0), min(self._hi[1] + m + 1, w)),
+        )
+
+    # -- coordinates ---------------------------------------------------------------------
+    def to_cell(self, x_m: float, y_m: float) -> tuple[int, int]:
+        r = self.config.resolution_m
+        return int(math.floor((y_m - self.origin_xy[1]) / r)), int(
+            math.floor((x_m - self.origin_xy[0]) / r)
+        )
+
+    def to_world(self, row: float, col: float) -> tuple[float, float]:
+        r = self.config.resolution_m
+        return self.origin_xy[0] + (col + 0.5) * r, self.origin_xy[1] + (row + 0.5) * r
+
+    def cells_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows, cols of world points (N, >=2) and a mask of those inside the grid."""
+        r = self.config.resolution_m
+        cols = np.floor((xy[:, 0] - self.origin_xy[0]) / r).astype(np.int64)
+        rows = np.floor((xy[:, 1] - self.origin_xy[1]) / r).astype(np.int64)
+        ok = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
+        return rows, cols, ok
+
+    # -- maps ----------------------------------------------------------------------------
+    @property
+    def obstacle(self) -> np.ndarray:
+        return (self.obstacle_hits >= self.config.min_hits) | self.blocked
+
+    @property
+    def free(self) -> np.ndarray:
+        return (self.explored | self.known_free) & ~self.obstacle
+
+    def clearance_m(self) -> np.ndarray:
+        """Distance (meters) from each cell centre to the nearest obstacle cell centre
+        (computed around the observed area, large elsewhere; cached until the map changes)."""
+        if self._clearance is not None and self._clearance[0] == self.version:
+            return self._clearance[1]
+        win = self.window(2.0)
+        out = np.full(self.shape, 99.0, dtype=np.float32)
+        free = (~self.obstacle[win]).astype(np.uint8)
+        out[win] = (
+            cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+            * self.config.resolution_m
+        )
+        self._clearance = (self.version, out)
+        return out
+
+    def traversible(self, radius_m: float) -> np.ndarray:
+        """Cells where the robot's centre may go: more than radius_m from any obstacle.
+        Unexplored cells count as traversible (optimistic planning)."""
+        return self.clearance_m() > radius_m
+
+    # -- updates -------------------------------------------------------------------------
+    def integrate(self, geo: GeometryEstimate) -> None:
+        """Add a frame's confident points: band points are obstacle hits, every point is
+        explored, and the floor seen in each image column up to the first obstacle is free."""
+        pm = geo.point_map
+        if pm is None:
+            return
+        c = self.config
+        T = geo.T_world_cam
+        ok = pm.confidence >= CONFIDENCE_THRESHOLD
+        pc = pm.points_cam
+        rng_m = np.linalg.norm(pc, axis=-1)
+        ok &= rng_m <= c.max_range_m
+        pw = pc @ T[:3, :3].T + T[:3, 3]
+        height = pw[..., 2] - geo.floor_z_m
+        in_band = ok & (height > c.obstacle_band_m[0]) & (height < c.obstacle_band_m[1])
+        is_floor = ok & (np.abs(height) <= c.floor_tolerance_m)
+        rows, cols, inside = self.cells_of(pw[in_band])
+        np.add.at(self.obstacle_hits, (rows[inside], cols[inside]), 1)
+        rows, cols, inside = self.cells_of(pw[ok])
+        self.explored[rows[inside], cols[inside]] = True
+        if inside.any():
+            self._grow(
+                int(rows[inside].min()),
+                int(cols[inside].min()),
+                int(rows[inside].max()),
+                int(cols[inside].max()),
+            )
+        # free-space fan: per column, floor up to the nearest obstacle (a 2D "laser scan")
+        cam = T[:3, 3]
+        d2 = np.hypot(pw[..., 0] - cam[0], pw[..., 1] - cam[1])
+        big = 1e9
+        obst_d = np.where(in_band, d2, big).min(axis=0)
+        floor_d = np.where(is_floor & (d2 < obst_d[None, :]), d2, -1.0)
+        reach_idx = floor_d.argmax(axis=0)
+        reach = floor_d[reach_idx, np.arange(floor_d.shape[1])]
+        cols_ok = reach > 0
+        if cols_ok.sum() >= 2:
+            j = np.flatnonzero(cols_ok)
+            end = pw[reach_idx[j], j, :2]
+            poly = np.vstack([cam[None, :2], end])
+            r = c.resolution_m
+            pix = np.stack(
+                [(poly[:, 0] - self.origin_xy[0]) / r, (poly[:, 1] - self.origin_xy[1]) / r], 1
+            )
+            pix = np.round(pix).astype(np.int32)
+            c0, r0 = np.maximum(pix.min(axis=0), 0)
+            c1, r1 = np.minimum(pix.max(axis=0), [self.shape[1] - 1, self.shape[0] - 1])
+            if c1 >= c0 and r1 >= r0:
+                mask = np.zeros((r1 - r0 + 1, c1 - c0 + 1), dtype=np.uint8)
+                cv2.fillPoly(mask, [pix - np.array([c0, r0])], 1)
+                fan = mask.astype(bool)
+                self.known_free[r0 : r1 + 1, c0 : c1 + 1] |= fan
+                self.explored[r0 : r1 + 1, c0 : c1 + 1] |= fan
+                self._grow(int(r0), int(c0), int(r1), int(c1))
+
+    def mark_footprint(self, x_m: float, y_m: float, radius_m: float) -> None:
+        """The robot stands here: its footprint is free and explored."""
+        r = self.config.resolution_m
+        row, col = self.to_cell(x_m, y_m)
+        k = max(1, int(radius_m / r))
+        win = (slice(max(row - k, 0), row + k + 1), slice(max(col - k, 0), col + k + 1))
+        rr, cc = np.mgrid[win]
+        fp = (rr - row) ** 2 + (cc - col) ** 2 <= k * k
+        self.known_free[win] |= fp
+        self.explored[win] |= fp
+        self.blocked[win] &= ~fp
+        self._grow(row - k, col - k, row + k, col + k)
+
+    def mark_blocked_ahead(self, x_m: float, y_m: float, yaw_rad: float, radius_m: float) -> None:
+        """A move was blocked by something unseen: it touches the front of the body."""
+        d = radius_m + self.config.resolution_m
+        row, col = self.to_cell(x_m + d * math.cos(yaw_rad), y_m + d * math.sin(yaw_rad))
+        if 0 <= row < self.shape[0] and 0 <= col < self.shape[1]:
+            self.blocked[row, col] = True
+            self.version += 1
+
+    def frontiers(self) -> list[Frontier]:
+        """Clusters of explored free cells that touch unexplored cells."""
+        rs, cs = self.window(0.2)
+        known = self.explored[rs, cs] | self.known_free[rs, cs]
+        free = known & ~self.obstacle[rs, cs]
+        near_unknown = cv2.dilate((~known).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        front = free & near_unknown
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(
+            front.astype(np.uint8), connectivity=8
+        )
+        rows, cols = np.nonzero(labels)
+        lab = labels[rows, cols]
+        order = np.argsort(lab, kind="stable")
+        rows, cols, lab = rows[order], cols[order], lab[order]
+        starts = np.searchsorted(lab, np.arange(1, n + 1))
+        out = []
+        for k in range(1, n):
+            if stats[k, cv2.CC_STAT_AREA] < self.config.frontier_min_cells:
+                continue
+            r, c = rows[starts[k - 1] : starts[k]], cols[starts[k - 1] : starts[k]]
+            cx, cy = cents[k]
+            i = int(np.argmin((c - cx) ** 2 + (r - cy) ** 2))
+            cell = (int(r[i]) + rs.start, int(c[i]) + cs.start)
+            out.append(
+                Frontier(np.stack([r + rs.start, c + cs.start], 1), cell, self.to_world(*cell))
+            )
+        return out
+
+    def explored_area_m2(self) -> float:
+        return float(self.explored.sum()) * self.config.resolution_m**2

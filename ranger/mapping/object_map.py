@@ -1,0 +1,199 @@
+"""Semantic object map: association and fusion of detections into 3D objects.
+
+A detection j is compared with each mapped object i by
+    s(i, j) = w_vis * S_vis + w_geo * S_geo
+with S_vis the cosine similarity of their features and S_geo the geometric overlap of their
+point clouds (voxel overlap, see `geometric_overlap`). Below tau the detection founds a new
+object; otherwise it is merged into the best match: points are concatenated and voxel
+down-sampled, the feature becomes the mean weighted by detection count, the confidence is
+the max over observations and the label the most frequent one.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ranger.perception.base import normalize
+
+
+@dataclass(frozen=True)
+class ObjectMapConfig:
+    """Defaults: equal weights, tau 0.55 (same label + any overlap merges; same label far
+    apart or different labels with little overlap do not), 5 cm storage voxels, 10 cm
+    overlap voxels."""
+
+    w_vis: float = 0.5
+    w_geo: float = 0.5
+    tau: float = 0.55
+    voxel_m: float = 0.05
+    overlap_voxel_m: float = 0.1
+    min_points: int = 8
+    max_points: int = 4000
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectObservation:
+    """One detection lifted to 3D: world points (meters), feature, label and score."""
+
+    label: str
+    score: float
+    points_world: np.ndarray
+    feature: np.ndarray
+
+
+@dataclass(eq=False)
+class MappedObject:
+    """A fused object. Counters: detections merged into it, times it was in view, and times it
+    was in view but not detected (used to reject false positives)."""
+
+    id: int
+    points: np.ndarray
+    feature: np.ndarray
+    confidence: float
+    label_counts: Counter[str] = field(default_factory=Counter)
+    n_detections: int = 0
+    n_in_view: int = 0
+    n_missed: int = 0
+    first_step: int = 0
+    last_step: int = 0
+
+    @property
+    def label(self) -> str:
+        return self.label_counts.most_common(1)[0][0]
+
+    @property
+    def center(self) -> np.ndarray:
+        return self.points.mean(axis=0)
+
+    @property
+    def bbox(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.points.min(axis=0), self.points.max(axis=0)
+
+
+def voxel_downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """One point (the mean) per occupied voxel."""
+    if len(points) == 0:
+        return points
+    keys = np.floor(points / voxel_m).astype(np.int64)
+    _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    out = np.zeros((len(counts), 3))
+    np.add.at(out, inv, points)
+    return out / counts[:, None]
+
+
+def _voxel_keys(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    k = np.floor(points / voxel_m).astype(np.int64) + (1 << 20)
+    return np.unique((k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2])
+
+
+_NEIGHBOURS = np.array(
+    [(dx << 42) + (dy << 21) + dz for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)],
+    dtype=np.int64,
+)
+
+
+def geometric_overlap(a: np.ndarray, b: np.ndarray, voxel_m: float) -> float:
+    """Fraction of the smaller cloud's voxels that touch (26-neighbourhood) the other's voxels.
+
+    Partial views of one object share few exact voxels, so an IoU would split them; this
+    overlap coefficient is 1 for a view contained in the object and 0 for disjoint objects.
+    """
+    ka, kb = _voxel_keys(a, voxel_m), _voxel_keys(b, voxel_m)
+    if len(ka) == 0 or len(kb) == 0:
+        return 0.0
+    if len(ka) > len(kb):
+        ka, kb = kb, ka
+    dil = np.unique((kb[:, None] + _NEIGHBOURS[None, :]).ravel())
+    return float(np.isin(ka, dil).mean())
+
+
+class ObjectMap:
+    """The fused objects of one episode or memory."""
+
+    def __init__(self, config: ObjectMapConfig | None = None) -> None:
+        self.config = config or ObjectMapConfig()
+        self._objects: dict[int, MappedObject] = {}
+        self._next_id = 0
+
+    def __len__(self) -> int:
+        return len(self._objects)
+
+    def __iter__(self) -> Iterator[MappedObject]:
+        return iter(list(self._objects.values()))
+
+    def get(self, object_id: int) -> MappedObject | None:
+        return self._objects.get(object_id)
+
+    def remove(self, object_id: int) -> None:
+        self._objects.pop(object_id, None)
+
+    def similarity(self, obj: MappedObject, obs: ObjectObservation) -> float:
+        """s = w_vis * S_vis + w_geo * S_geo (0 when the boxes are more than 0.5 m apart)."""
+        lo, hi = obj.bbox
+        plo, phi = obs.points_world.min(axis=0), obs.points_world.max(axis=0)
+        if (plo > hi + 0.5).any() or (phi < lo - 0.5).any():
+            return 0.0
+        c = self.config
+        s_vis = float(obj.feature @ obs.feature)
+        s_geo = geometric_overlap(obj.points, obs.points_world, c.overlap_voxel_m)
+        return c.w_vis * s_vis + c.w_geo * s_geo
+
+    def update(self, observations: list[ObjectObservation], step: int) -> list[int]:
+        """Associate and fuse; returns the object id each observation went to (-1 if too small)."""
+        c = self.config
+        ids = []
+        for obs in observations:
+            pts = voxel_downsample(obs.points_world, c.voxel_m)
+            if len(pts) < c.min_points:
+                ids.append(-1)
+                continue
+            obs = ObjectObservation(obs.label, obs.score, pts, obs.feature)
+            best, best_s = None, -np.inf
+            for o in self._objects.values():
+                s = self.similarity(o, obs)
+                if s > best_s:
+                    best, best_s = o, s
+            if best is None or best_s < c.tau:
+                oid = self._next_id
+                self._next_id += 1
+                self._objects[oid] = MappedObject(
+                    oid,
+                    pts,
+                    obs.feature.copy(),
+                    obs.score,
+                    Counter({obs.label: 1}),
+                    1,
+                    0,
+                    0,
+                    step,
+                    step,
+                )
+                ids.append(oid)
+                continue
+            n = best.n_detections
+            best.feature = normalize(best.feature * n + obs.feature).astype(np.float32)
+            merged = voxel_downsample(np.vstack([best.points, pts]), c.voxel_m)
+            if len(merged) > c.max_points:
+                merged = merged[np.linspace(0, len(merged) - 1, c.max_points).astype(np.int64)]
+            best.points = merged
+            best.confidence = max(best.confidence, obs.score)
+            best.label_counts[obs.label] += 1
+            best.n_detections += 1
+            best.last_step = step
+            ids.append(best.id)
+        return ids
+
+    def note_visibility(self, in_view: set[int], detected: set[int]) -> None:
+        """Count, for objects that should be visible now, whether they were detected."""
+        for oid in in_view:
+            o = self._objects.get(oid)
+            if o is None:
+                continue
+            o.n_in_view += 1
+            if oid not in detected:
+                o.n_missed += 1

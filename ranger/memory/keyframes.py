@@ -1,0 +1,85 @@
+"""Bounded keyframe memory bank.
+
+RANGER's paper names keyframe accumulation as its main limitation; this bank never grows
+past `max_keyframes`. When full, the most redundant keyframe is dropped: the one whose
+pose is closest to another kept keyframe (distance = translation in meters + 0.5 m per
+radian of viewing-direction change), ties going to the older one. What it contributed to
+the grids and the object map stays there; only its thumbnail, points and embedding go.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from ranger.perception.base import Detection
+
+
+@dataclass(frozen=True, eq=False)
+class Keyframe:
+    """A keyframe: small RGB thumbnail, pose, confident world points (subsampled, meters),
+    image embedding and the detections made on it."""
+
+    index: int
+    frame_index: int
+    thumbnail: np.ndarray
+    T_world_cam: np.ndarray
+    points_world: np.ndarray
+    embedding: np.ndarray
+    detections: tuple[Detection, ...]
+
+
+@dataclass(frozen=True)
+class MemoryConfig:
+    max_keyframes: int = 300
+    thumbnail_px: tuple[int, int] = (80, 60)
+    points_per_keyframe: int = 1500
+
+
+def pose_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Translation (m) + 0.5 m per radian between the optical axes of two camera poses."""
+    t = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
+    cos = float(np.clip(a[:3, 2] @ b[:3, 2], -1.0, 1.0))
+    return t + 0.5 * math.acos(cos)
+
+
+class KeyframeMemory:
+    """Keyframes in insertion order, at most config.max_keyframes of them."""
+
+    def __init__(self, config: MemoryConfig | None = None) -> None:
+        self.config = config or MemoryConfig()
+        if self.config.max_keyframes < 2:
+            raise ValueError("max_keyframes must be >= 2")
+        self._kfs: list[Keyframe] = []
+        self._next = 0
+        self.dropped = 0
+
+    def __len__(self) -> int:
+        return len(self._kfs)
+
+    def __iter__(self) -> Iterator[Keyframe]:
+        return iter(list(self._kfs))
+
+    def next_index(self) -> int:
+        return self._next
+
+    def add(self, kf: Keyframe) -> None:
+        self._kfs.append(kf)
+        self._next = max(self._next, kf.index + 1)
+        if len(self._kfs) > self.config.max_keyframes:
+            self._drop_most_redundant()
+
+    def _drop_most_redundant(self) -> None:
+        T = np.stack([k.T_world_cam for k in self._kfs])
+        t, z = T[:, :3, 3], T[:, :3, 2]
+        d = np.linalg.norm(t[:, None] - t[None], axis=-1) + 0.5 * np.arccos(
+            np.clip(z @ z.T, -1.0, 1.0)
+        )
+        np.fill_diagonal(d, np.inf)
+        nearest = d.min(axis=1)
+        nearest[-1] = np.inf  # never drop the newest
+        del self._kfs[int(np.argmin(nearest))]  # argmin takes the first (oldest) on ties
+        self.dropped += 1

@@ -1,0 +1,507 @@
+"""The perception-planning-action loop: find(query), go_to(target), with an event stream."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import cv2
+import numpy as np
+
+from ranger.camera import CameraIntrinsics
+from ranger.envs.base import Action, Environment, Frame
+from ranger.geometry.base import CONFIDENCE_THRESHOLD, GeometryBackend, GeometryEstimate
+from ranger.mapping.grids import GridConfig, OccupancyGrids
+from ranger.mapping.object_map import MappedObject, ObjectMap, ObjectMapConfig, ObjectObservation
+from ranger.mapping.value_map import ValueMap
+from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
+from ranger.perception.base import Detector, Embedder, Segmenter
+from ranger.planning.fmm import FMMPlanner, LocalPlannerConfig, Pose2D, turn_toward
+from ranger.planning.high_level import (
+    HierarchicalPlanner,
+    Mode,
+    PlanContext,
+    PlannerConfig,
+    Target,
+    approach_mask,
+    disk_mask,
+)
+
+
+class StopReason(StrEnum):
+    REACHED = "reached"  # stopped at the target
+    NOT_FOUND = "not_found"  # nothing reachable left to explore
+    STEP_LIMIT = "step_limit"
+    UNREACHABLE = "unreachable"
+    CANCELLED = "cancelled"
+
+
+@dataclass(frozen=True)
+class NavigatorSettings:
+    """Loop settings: perception on every frame or on keyframes only, the vocabulary the
+    detector is prompted with besides the goal, and a random-walk policy for the floor
+    baseline (stop_probability per step)."""
+
+    perceive_every_frame: bool = True
+    vocabulary: tuple[str, ...] = ()
+    random_policy: bool = False
+    random_stop_probability: float = 0.01
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class StepEvent:
+    """Emitted after every action: what the navigator did and why."""
+
+    step: int
+    mode: str
+    action: Action
+    pose: Pose2D
+    target: str
+    target_xy: tuple[float, float] | None
+    objects: int
+    keyframes: int
+    step_ms: float
+
+
+@dataclass(frozen=True)
+class ObjectSummary:
+    """A mapped object as reported to callers (positions in meters, map frame)."""
+
+    id: int
+    label: str
+    confidence: float
+    position: tuple[float, float, float]
+    size: tuple[float, float, float]
+    observations: int
+
+    @classmethod
+    def of(cls, o: MappedObject) -> ObjectSummary:
+        lo, hi = o.bbox
+        c = o.center
+        return cls(
+            o.id,
+            o.label,
+            float(o.confidence),
+            (float(c[0]), float(c[1]), float(c[2])),
+            (float(hi[0] - lo[0]), float(hi[1] - lo[1]), float(hi[2] - lo[2])),
+            o.n_detections,
+        )
+
+
+@dataclass(frozen=True)
+class NavResult:
+    """Outcome of find / go_to."""
+
+    found: bool
+    reason: StopReason
+    steps: int
+    path_length_m: float
+    object: ObjectSummary | None
+    distance_m: float | None
+    agent_step_ms: tuple[float, ...] = field(default=(), repr=False)
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Everything the loop needs except the swappable parts."""
+
+    grid: GridConfig = field(default_factory=GridConfig)
+    objects: ObjectMapConfig = field(default_factory=ObjectMapConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    local: LocalPlannerConfig = field(default_factory=LocalPlannerConfig)
+    memory: MemoryConfig = field(default_factory=MemoryConfig)
+    settings: NavigatorSettings = field(default_factory=NavigatorSettings)
+
+
+class Navigator:
+    """RANGER's loop over an Environment with swappable geometry and perception.
+
+    Maps persist across calls until reset(); each find / go_to runs until success, give-up,
+    the step limit or cancel().
+    """
+
+    def __init__(
+        self,
+        env: Environment,
+        geometry: GeometryBackend,
+        detector: Detector,
+        segmenter: Segmenter,
+        embedder: Embedder,
+        config: NavigatorConfig | None = None,
+        intrinsics: CameraIntrinsics | None = None,
+    ) -> None:
+        self.env = env
+        self.geometry = geometry
+        self.detector = detector
+        self.segmenter = segmenter
+        self.embedder = embedder
+        self.config = config or NavigatorConfig()
+        intr = intrinsics or env.intrinsics
+        if intr is None:
+            raise ValueError(
+                "camera intrinsics are unknown: pass intrinsics (e.g. CameraIntrinsics.from_hfov)"
+            )
+        self.intrinsics = intr
+        self.local = FMMPlanner(self.config.local)
+        self.planner = HierarchicalPlanner(self.config.planner)
+        self._listeners: list[Callable[[StepEvent], None]] = []
+        self._cancel = threading.Event()
+        self._rng = np.random.default_rng(self.config.settings.seed)
+        self._vocab_emb = (
+            embedder.embed_texts([v.replace("_", " ") for v in self.config.settings.vocabulary])
+            if self.config.settings.vocabulary
+            else np.zeros((0, embedder.dim))
+        )
+        self.reset()
+
+    # -- state ---------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget maps, objects and keyframes (a new place or episode)."""
+        self.geometry.reset()
+        self.grids: OccupancyGrids | None = None
+        self.objects = ObjectMap(self.config.objects)
+        self.memory = KeyframeMemory(self.config.memory)
+        self.planner.reset()
+        self.trajectory: list[Pose2D] = []
+        self.steps = 0
+        self._last_action: Action | None = None
+        self._estimate: GeometryEstimate | None = None
+        self._frame: Frame | None = None
+        self._goal_text: str | None = None
+        self._value: ValueMap | None = None
+        self._blocked_in_row = 0
+        self._scan_turns = 0
+        self._env_ms = 0.0
+
+    def subscribe(self, listener: Callable[[StepEvent], None]) -> None:
+        """Call listener(event) after every step."""
+        self._listeners.append(listener)
+
+    def cancel(self) -> None:
+        """Ask the running call to stop after the current step (thread-safe)."""
+        self._cancel.set()
+
+    @property
+    def pose(self) -> Pose2D | None:
+        return self.trajectory[-1] if self.trajectory else None
+
+    # -- perception + mapping --------------------------------------------------------------
+    def _observe(self) -> tuple[Frame, GeometryEstimate]:
+        t0 = time.perf_counter()
+        frame = self.env.observe()
+        self._env_ms = (time.perf_counter() - t0) * 1e3
+        geo = self.geometry.track(frame, self._last_action)
+        if self.grids is None:
+            self.grids = OccupancyGrids(
+                self.config.grid, (float(geo.T_world_cam[0, 3]), float(geo.T_world_cam[1, 3]))
+            )
+        pose = Pose2D.from_T_world_cam(geo.T_world_cam)
+        self.grids.integrate(geo)
+        self.grids.mark_footprint(pose.x_m, pose.y_m, self.config.local.radius_m)
+        if self._last_action == Action.MOVE_FORWARD and not geo.moved:
+            self.grids.mark_blocked_ahead(
+                pose.x_m, pose.y_m, pose.yaw_rad, self.config.local.radius_m
+            )
+            self._blocked_in_row += 1
+        elif self._last_action == Action.MOVE_FORWARD:
+            self._blocked_in_row = 0
+        if geo.is_keyframe or self.config.settings.perceive_every_frame:
+            self._perceive(frame, geo)
+        self.trajectory.append(pose)
+        self._estimate, self._frame = geo, frame
+        return frame, geo
+
+    def _prompt(self) -> list[str]:
+        goal = self._goal_text
+        vocab = [v.replace("_", " ") for v in self.config.settings.vocabulary]
+        return ([goal] if goal else []) + [v for v in vocab if v != goal]
+
+    def _perceive(self, frame: Frame, geo: GeometryEstimate) -> None:
+        dets = self.detector.detect(frame, self._prompt())
+        masks = self.segmenter.segment(frame, dets) if dets else []
+        feats = (
+            self.embedder.embed_regions(frame, masks) if dets else np.zeros((0, self.embedder.dim))
+        )
+        pm = geo.point_map
+        obs = []
+        if pm is not None:
+            s = pm.stride
+            h, w = pm.confidence.shape
+            for d, m, f in zip(dets, masks, feats, strict=True):
+                ms = m[s // 2 :: s, s // 2 :: s][:h, :w] & (pm.confidence >= CONFIDENCE_THRESHOLD)
+                if ms.sum() < 3:
+                    continue
+                pc = pm.points_cam[ms].astype(np.float64)
+                pw = pc @ geo.T_world_cam[:3, :3].T + geo.T_world_cam[:3, 3]
+                obs.append(ObjectObservation(d.label, d.score, pw, f))
+        ids = self.objects.update(obs, self.steps)
+        self.objects.note_visibility(self._objects_in_view(geo), {i for i in ids if i >= 0})
+        if geo.is_keyframe and pm is not None:
+            pts = pm.confident_world_points(geo.T_world_cam)
+            n = self.config.memory.points_per_keyframe
+            pts = pts[:: max(1, len(pts) // n)].astype(np.float32)
+            tw, th = self.config.memory.thumbnail_px
+            thumb = cv2.resize(frame.rgb, (tw, th), interpolation=cv2.INTER_AREA)
+            kf = Keyframe(
+                self.memory.next_index(),
+                frame.index,
+                thumb,
+                geo.T_world_cam,
+                pts,
+                self.embedder.embed_frame(frame),
+                tuple(dets),
+            )
+            self.memory.add(kf)
+            if self._value is not None:
+                self._value.add_keyframes([kf])
+
+    def _objects_in_view(self, geo: GeometryEstimate) -> set[int]:
+        """Objects whose centre projects into the image, in front, within 4 m, unoccluded."""
+        pm = geo.point_map
+        if pm is None:
+            return set()
+        T_cam_world = np.linalg.inv(geo.T_world_cam)
+        intr = self.intrinsics
+        out = set()
+        s = pm.stride
+        h, w = pm.confidence.shape
+        for o in self.objects:
+            pc = T_cam_world[:3, :3] @ o.center + T_cam_world[:3, 3]
+            if not 0.3 < pc[2] < 4.0:
+                continue
+            u = intr.fx * pc[0] / pc[2] + intr.cx
+            v = intr.fy * pc[1] / pc[2] + intr.cy
+            if not (
+                0.1 * intr.width <= u < 0.9 * intr.width
+                and 0.1 * intr.height <= v < 0.9 * intr.height
+            ):
+                continue
+            r, c = min(int(v / s), h - 1), min(int(u / s), w - 1)
+            if pm.confidence[r, c] >= CONFIDENCE_THRESHOLD and pm.points_cam[r, c, 2] + 0.3 < pc[2]:
+                continue  # something nearer hides it
+            out.add(o.id)
+        return out
+
+    # -- planning ----------------------------------------------------------------------------
+    def _context(self, pose: Pose2D, goal_emb: np.ndarray, reach: np.ndarray) -> PlanContext:
+        assert self.grids is not None and self._value is not None
+        objs = list(self.objects)
+        # the best the goal can match anything the detector is prompted with (1.0 for a vocabulary word)
+        best = float((self._vocab_emb @ goal_emb).max()) if len(self._vocab_emb) else 1.0
+        return PlanContext(
+            self.grids, objs, goal_emb, best, self._value.values(objs), reach, self.steps
+        )
+
+    def _in_view(self, pose: Pose2D, xy: tuple[float, float]) -> bool:
+        hfov = 2 * math.atan(self.intrinsics.width / (2 * self.intrinsics.fx))
+        return turn_toward(pose, xy[0], xy[1], hfov / 2 - math.radians(8)) is None
+
+    # -- the loop ----------------------------------------------------------------------------
+
+    def find(self, query: str, max_steps: int = 500) -> NavResult:
+        """Explore and approach until an object matching the free-text query is reached."""
+        query = query.strip()
+        if not query:
+            raise ValueError("query must not be empty")
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        self._goal_text = query
+        goal_emb = self.embedder.embed_texts([query])[0]
+        return self._run(goal_emb, None, max_steps)
+
+    def go_to(self, target: int | str | tuple[float, float], max_steps: int = 500) -> NavResult:
+        """Go to a mapped object id, the best mapped object with a label, or a map point (x, y) m."""
+        if self.grids is None:
+            self._observe()
+        if isinstance(target, tuple):
+            return self._run(None, target, max_steps)
+        if isinstance(target, int):
+            o = self.objects.get(target)
+            if o is None:
+                raise ValueError(f"no mapped object with id {target}")
+        else:
+            emb = self.embedder.embed_texts([target])[0]
+            objs = sorted(self.objects, key=lambda x: -float(x.feature @ emb))
+            if not objs or float(objs[0].feature @ emb) < 0.5:
+                raise ValueError(f"no mapped object matches {target!r}")
+            o = objs[0]
+        return self._run(None, o.id, max_steps)
+
+    def _run(
+        self, goal_emb: np.ndarray | None, fixed: int | tuple[float, float] | None, max_steps: int
+    ) -> NavResult:
+        self._cancel.clear()
+        if self.grids is None:
+            self._observe()
+        assert self.grids is not None
+        if goal_emb is not None:
+            self._value = ValueMap(self.grids, goal_emb)
+            self._value.add_keyframes(self.memory)
+        path = 0.0
+        times: list[float] = []
+        start = self.steps
+        chosen: MappedObject | None = None
+        reason = StopReason.STEP_LIMIT
+        while self.steps - start < max_steps:
+            if self._cancel.is_set():
+                reason = StopReason.CANCELLED
+                break
+            t0 = time.perf_counter()
+            pose = self.trajectory[-1]
+            action, target, mode = self._decide(pose, goal_emb, fixed)
+            if action is None:
+                reason = StopReason.NOT_FOUND if goal_emb is not None else StopReason.UNREACHABLE
+                break
+            dt_decide = time.perf_counter() - t0
+            self.env.act(action)
+            self._last_action = action
+            self.steps += 1
+            if action == Action.STOP:
+                times.append(dt_decide * 1e3)
+                reason = StopReason.REACHED
+                if target is not None and target.object_id is not None:
+                    chosen = self.objects.get(target.object_id)
+                self._emit(action, pose, target, mode, dt_decide * 1e3)
+                break
+            t1 = time.perf_counter()
+            self._observe()
+            # agent-side time: perception + mapping + planning, not the camera (rendering)
+            dt = dt_decide + (time.perf_counter() - t1) - self._env_ms / 1e3
+            times.append(dt * 1e3)
+            new = self.trajectory[-1]
+            path += math.hypot(new.x_m - pose.x_m, new.y_m - pose.y_m)
+            self._emit(action, new, target, mode, dt * 1e3)
+        found = reason == StopReason.REACHED and (goal_emb is None or chosen is not None)
+        summary = ObjectSummary.of(chosen) if chosen is not None else None
+        dist = None
+        if chosen is not None and self.trajectory:
+            p = self.trajectory[-1]
+            dist = float(np.min(np.hypot(chosen.points[:, 0] - p.x_m, chosen.points[:, 1] - p.y_m)))
+        return NavResult(found, reason, self.steps - start, path, summary, dist, tuple(times))
+
+    def _emit(
+        self, action: Action, pose: Pose2D, target: Target | None, mode: str, ms: float
+    ) -> None:
+        ev = StepEvent(
+            self.steps,
+            mode,
+            action,
+            pose,
+            target.description if target else "",
+            target.xy if target else None,
+            len(self.objects),
+            len(self.memory),
+            ms,
+        )
+        for fn in self._listeners:
+            fn(ev)
+
+    def _decide(
+        self, pose: Pose2D, goal_emb: np.ndarray | None, fixed: int | tuple[float, float] | None
+    ) -> tuple[Action | None, Target | None, str]:
+        s = self.config.settings
+        assert self.grids is not None
+        if s.random_policy:
+            if self._rng.random() < s.random_stop_probability:
+                return Action.STOP, None, "random"
+            return (
+                [Action.MOVE_FORWARD, Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT][
+                    int(self._rng.integers(4))
+                ],
+                None,
+                "random",
+            )
+        reach = self.local.reach_field(self.grids, pose)
+        for _ in range(3):
+            if goal_emb is not None:
+                target = self.planner.select(self._context(pose, goal_emb, reach))
+            else:
+                target = self._fixed_target(fixed)
+            if target is None:
+                # nothing to go to: look around once (12 x 30 deg) before giving up
+                if self._scan_turns < 12:
+                    self._scan_turns += 1
+                    return Action.TURN_LEFT, None, "scan"
+                return None, None, "done"
+            self._scan_turns = 0
+            plan = self.local.plan(self.grids, target.goal_mask, pose, reach)
+            if plan.reached:
+                act = self._arrived(pose, target)
+                if act is not None:
+                    return act, target, target.mode.value
+                continue
+            if plan.action == Action.MOVE_FORWARD and self._blocked_in_row >= 3:
+                # the map says free but the robot keeps bumping: give this target up
+                self._blocked_in_row = 0
+                if goal_emb is not None and target.mode == Mode.EXPLORE:
+                    self.planner.ban(target.key, "blocked")
+                    continue
+                return Action.TURN_LEFT, target, target.mode.value
+            if plan.action is None:
+                if goal_emb is None:
+                    return None, target, target.mode.value
+                self.planner.ban(target.key, "unreachable")
+                continue
+            if pose.pitch_rad < -0.1:
+                return Action.LOOK_UP, target, target.mode.value
+            if pose.pitch_rad > 0.1:
+                return Action.LOOK_DOWN, target, target.mode.value
+            return plan.action, target, target.mode.value
+        return Action.TURN_LEFT, None, "recover"
+
+    def _arrived(self, pose: Pose2D, target: Target) -> Action | None:
+        """At a target: face it, then stop (goal), look closer (verify) or move on (frontier)."""
+        if target.mode == Mode.EXPLORE:
+            self.planner.ban(target.key, "visited")
+            return None
+        tol = math.radians(25)
+        turn = turn_toward(pose, target.xy[0], target.xy[1], tol)
+        if turn is not None:
+            return turn
+        if target.mode in (Mode.GOAL, Mode.NAVIGATE):
+            return Action.STOP
+        # verification: look down at low objects, otherwise keep looking until the
+        # counters confirm it (it becomes a goal) or reject it (blacklisted)
+        o = self.objects.get(target.object_id) if target.object_id is not None else None
+        if o is not None and o.center[2] < 0.45 and pose.pitch_rad > -0.1:
+            return Action.LOOK_DOWN
+        if o is not None and o.n_in_view >= self.config.planner.tau_obs * 2:
+            self.planner.ban(target.key, "not confirmed on arrival")
+            return None
+        return Action.TURN_LEFT if (self.steps // 2) % 2 == 0 else Action.TURN_RIGHT
+
+    def _fixed_target(self, fixed: int | tuple[float, float] | None) -> Target | None:
+        assert self.grids is not None
+        if isinstance(fixed, tuple):
+            return Target(
+                Mode.NAVIGATE,
+                "point",
+                disk_mask(self.grids, fixed, 0.25),
+                fixed,
+                None,
+                0.0,
+                f"point ({fixed[0]:.2f}, {fixed[1]:.2f})",
+            )
+        if isinstance(fixed, int):
+            o = self.objects.get(fixed)
+            if o is None:
+                return None
+            c = o.center
+            return Target(
+                Mode.NAVIGATE,
+                f"object:{o.id}",
+                approach_mask(self.grids, o.points, self.config.planner.approach_m),
+                (float(c[0]), float(c[1])),
+                o.id,
+                o.confidence,
+                f"{o.label} #{o.id}",
+            )
+        return None
+
+    def mapped_objects(self) -> Sequence[ObjectSummary]:
+        return [ObjectSummary.of(o) for o in self.objects]

@@ -1,0 +1,1 @@
+"""Perception: open-vocabulary detection, masks and embeddings behind protocols."""

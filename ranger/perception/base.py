@@ -1,0 +1,57 @@
+"""Perception contracts shared by the simulator's semantic sensor and real models."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from ranger.envs.base import Frame
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """One detected object: box (x0, y0, x1, y1) in pixels, label text, score in [0, 1]."""
+
+    box_xyxy: tuple[float, float, float, float]
+    label: str
+    score: float
+
+
+class Detector(Protocol):
+    """Image + text queries -> boxes with labels and scores."""
+
+    def detect(self, frame: Frame, queries: Sequence[str]) -> list[Detection]: ...
+
+
+class Segmenter(Protocol):
+    """Image + boxes -> one boolean mask (H, W) per detection."""
+
+    def segment(self, frame: Frame, detections: Sequence[Detection]) -> list[np.ndarray]: ...
+
+
+class Embedder(Protocol):
+    """Images and texts -> unit vectors in one space (CLIP-like)."""
+
+    @property
+    def dim(self) -> int: ...
+
+    def embed_texts(self, texts: Sequence[str]) -> np.ndarray:
+        """(N, dim) unit vectors."""
+        ...
+
+    def embed_frame(self, frame: Frame) -> np.ndarray:
+        """(dim,) unit vector of the whole view."""
+        ...
+
+    def embed_regions(self, frame: Frame, masks: Sequence[np.ndarray]) -> np.ndarray:
+        """(N, dim) unit vectors of masked regions (crops) of the view."""
+        ...
+
+
+def normalize(v: np.ndarray) -> np.ndarray:
+    """Rows scaled to unit length (zero rows stay zero)."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(n > 0, v / np.maximum(n, 1e-12), 0.0)

@@ -1,0 +1,1 @@
+"""Planning: high-level waypoint selection with a blacklist, Fast Marching local planner."""

@@ -1,0 +1,166 @@
+"""Low-level planner: Fast Marching (scikit-fmm) to a goal set, next sub-goal, one action."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import skfmm
+
+from ranger.envs.base import Action
+from ranger.mapping.grids import OccupancyGrids
+
+
+@dataclass(frozen=True)
+class LocalPlannerConfig:
+    """radius_m: body radius used to inflate obstacles (plus inflation_margin_m);
+    subgoal_m: how far along the path the sub-goal is taken; turn_tolerance_deg: heading
+    error above which the robot turns instead of moving; crop_margin_m: planning window
+    beyond the explored area; reached_m: travel distance at which the goal counts as reached."""
+
+    radius_m: float = 0.18
+    inflation_margin_m: float = 0.03
+    subgoal_m: float = 0.5
+    turn_tolerance_deg: float = 18.0
+    crop_margin_m: float = 1.5
+    reached_m: float = 0.1
+    escape_radius_m: float = 0.35
+    escape_clearance_m: float = 0.08
+
+
+@dataclass(frozen=True, eq=False)
+class LocalPlan:
+    """action is None when the goal cannot be reached; distance_m is the travel distance
+    on the map (inf when unreachable)."""
+
+    action: Action | None
+    distance_m: float
+    reached: bool
+    subgoal_xy: tuple[float, float] | None
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    """Robot pose on the map: meters and radians (yaw CCW from +x, pitch up positive)."""
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    pitch_rad: float = 0.0
+
+    @classmethod
+    def from_T_world_cam(cls, T: np.ndarray) -> Pose2D:
+        f = T[:3, 2]
+        return cls(
+            float(T[0, 3]),
+            float(T[1, 3]),
+            math.atan2(float(f[1]), float(f[0])),
+            math.asin(float(np.clip(f[2], -1, 1))),
+        )
+
+
+def wrap_angle(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def turn_toward(pose: Pose2D, x_m: float, y_m: float, tolerance_rad: float) -> Action | None:
+    """The turn that faces (x, y), or None when already within tolerance."""
+    err = wrap_angle(math.atan2(y_m - pose.y_m, x_m - pose.x_m) - pose.yaw_rad)
+    if abs(err) <= tolerance_rad:
+        return None
+    return Action.TURN_LEFT if err > 0 else Action.TURN_RIGHT
+
+
+class FMMPlanner:
+    """Closed-loop planner: recomputed from the current maps at every step."""
+
+    def __init__(self, config: LocalPlannerConfig | None = None) -> None:
+        self.config = config or LocalPlannerConfig()
+
+    def traversible(self, grids: OccupancyGrids, pose: Pose2D) -> np.ndarray:
+        c = self.config
+        clear = grids.clearance_m()
+        trav = clear > c.radius_m + c.inflation_margin_m
+        # the robot stands where it is: near it, accept less clearance so that it can leave a
+        # tight spot (a pose the inflation alone would call blocked)
+        r, col = grids.to_cell(pose.x_m, pose.y_m)
+        k = int(round(c.escape_radius_m / grids.config.resolution_m))
+        r0, c0 = max(r - k, 0), max(col - k, 0)
+        win = (slice(r0, r + k + 1), slice(c0, col + k + 1))
+        rr, cc = np.mgrid[win]
+        near = (rr - r) ** 2 + (cc - col) ** 2 <= k * k
+        trav[win] |= near & (clear[win] > c.escape_clearance_m)
+        # where the robot bumped into something unseen, do not plan through again
+        trav &= clear > c.radius_m
+        trav[max(r - 1, 0) : r + 2, max(col - 1, 0) : col + 2] = True
+        return trav
+
+    def reach_field(self, grids: OccupancyGrids, pose: Pose2D) -> np.ndarray:
+        """Travel distance (meters) from the robot to every cell over traversible cells (FMM,
+        within the observed area plus a margin); inf where unreachable."""
+        rs, cs = grids.window(self.config.crop_margin_m)
+        trav = self.traversible(grids, pose)[rs, cs]
+        full = np.full(grids.shape, np.inf)
+        r, c = grids.to_cell(pose.x_m, pose.y_m)
+        lr, lc = r - rs.start, c - cs.start
+        if not (0 <= lr < trav.shape[0] and 0 <= lc < trav.shape[1]):
+            return full
+        src = np.zeros(trav.shape, dtype=bool)
+        src[lr, lc] = True
+        phi = np.where(src, -1.0, 1.0)
+        res = grids.config.resolution_m
+        try:
+            d = skfmm.distance(np.ma.MaskedArray(phi, mask=~trav), dx=res)
+        except ValueError:
+            return full
+        vals = np.ma.filled(d, np.inf) + res / 2
+        vals = np.where(trav & np.isfinite(vals), vals, np.inf)
+        vals[lr, lc] = 0.0
+        full[rs, cs] = vals
+        return full
+
+    def plan(
+        self, grids: OccupancyGrids, goal: np.ndarray, pose: Pose2D, reach: np.ndarray | None = None
+    ) -> LocalPlan:
+        """The next action toward the goal set (a boolean mask of the grid's shape).
+
+        Uses the robot's reach field (computed here when not given): the path is traced back
+        from the nearest goal cell down the field to the robot; the sub-goal is the path
+        point subgoal_m along it."""
+        if reach is None:
+            reach = self.reach_field(grids, pose)
+        cand = goal & np.isfinite(reach)
+        if not cand.any():
+            return LocalPlan(None, math.inf, False, None)
+        idx = np.flatnonzero(cand.ravel())
+        best = int(idx[np.argmin(reach.ravel()[idx])])
+        gr, gc = divmod(best, grids.shape[1])
+        dist = float(reach[gr, gc])
+        if dist <= self.config.reached_m:
+            return LocalPlan(None, dist, True, None)
+        path = [(gr, gc)]
+        pr, pc = gr, gc
+        h, w = grids.shape
+        for _ in range(h * w):
+            cur = reach[pr, pc]
+            if cur == 0.0:
+                break
+            nxt, best_v = None, cur
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    rr, cc = pr + dr, pc + dc
+                    if (dr or dc) and 0 <= rr < h and 0 <= cc < w and reach[rr, cc] < best_v:
+                        nxt, best_v = (rr, cc), reach[rr, cc]
+            if nxt is None:
+                break
+            pr, pc = nxt
+            path.append(nxt)
+        sub = path[0]
+        for cell in reversed(path):
+            if reach[cell] >= self.config.subgoal_m:
+                sub = cell
+                break
+        sx, sy = grids.to_world(*sub)
+        turn = turn_toward(pose, sx, sy, math.radians(self.config.turn_tolerance_deg))
+        return LocalPlan(turn or Action.MOVE_FORWARD, dist, False, (sx, sy))

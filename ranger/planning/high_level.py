@@ -1,0 +1,246 @@
+"""High-level planner: which waypoint to head for (RANGER's priority + dynamic blacklist).
+
+Candidates are the mapped objects and the frontiers, in priority:
+1. an object that matches the goal with confidence >= sigma_obj is the final goal;
+2. a matching object below sigma_obj is a temporary waypoint, approached to look closer;
+3. otherwise the reachable frontier with the best score, value - distance_weight * meters.
+Every candidate must be reachable on the obstacle map. The blacklist holds targets that
+stayed unreached for `budget_steps` and objects that failed verification: seen tau_obs
+times without being detected, more often missed than detected.
+
+The nearest-frontier ablation keeps rule 1 (go to a confident match) and replaces rules
+2-3 by the nearest reachable frontier.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import cv2
+import numpy as np
+
+from ranger.mapping.grids import Frontier, OccupancyGrids
+from ranger.mapping.object_map import MappedObject
+
+
+class Mode(StrEnum):
+    EXPLORE = "explore"
+    VERIFY = "verify"
+    GOAL = "goal"
+    NAVIGATE = "navigate"
+
+
+class FrontierChoice(StrEnum):
+    VALUE = "value"  # RANGER's value-guided choice
+    NEAREST = "nearest"  # ablation
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Thresholds of the high-level planner.
+
+    sigma_obj: confidence that makes a matching object the final goal; tau_obs: in-view
+    observations before a candidate can be rejected as a false positive; match_margin /
+    match_min: an object matches the goal when its similarity to the goal is within
+    match_margin of the best vocabulary match and at least match_min; approach_m: stop
+    distance from the object's points; budget_steps: steps before an unreached target is
+    blacklisted; distance_weight: value lost per meter of travel; hysteresis: score margin a
+    new frontier needs to replace the current one; frontier_visited_m: frontiers this close
+    to the robot are being explored already."""
+
+    sigma_obj: float = 0.7
+    tau_obs: int = 4
+    match_margin: float = 0.1
+    match_min: float = 0.45
+    approach_m: float = 0.8
+    budget_steps: int = 80
+    distance_weight: float = 0.03
+    hysteresis: float = 0.05
+    frontier_choice: FrontierChoice = FrontierChoice.VALUE
+    frontier_visited_m: float = 0.3
+
+
+@dataclass(frozen=True, eq=False)
+class Target:
+    """Where to go: a goal cell set on the grid and what it stands for."""
+
+    mode: Mode
+    key: str
+    goal_mask: np.ndarray
+    xy: tuple[float, float]
+    object_id: int | None = None
+    value: float = 0.0
+    description: str = ""
+
+
+@dataclass
+class PlanContext:
+    """What the planner sees at one step."""
+
+    grids: OccupancyGrids
+    objects: list[MappedObject]
+    goal_embedding: np.ndarray
+    best_vocabulary_similarity: float
+    values: np.ndarray
+    reach: np.ndarray  # travel distance (m) from the robot to every cell, inf if unreachable
+    step: int
+
+
+def approach_mask(grids: OccupancyGrids, points: np.ndarray, approach_m: float) -> np.ndarray:
+    """Cells within approach_m (2D) of an object's points."""
+    rows, cols, ok = grids.cells_of(points)
+    m = np.zeros(grids.shape, dtype=np.uint8)
+    m[rows[ok], cols[ok]] = 1
+    if not m.any():
+        return m.astype(bool)
+    r0, r1 = max(int(rows[ok].min()) - 40, 0), min(int(rows[ok].max()) + 41, grids.shape[0])
+    c0, c1 = max(int(cols[ok].min()) - 40, 0), min(int(cols[ok].max()) + 41, grids.shape[1])
+    sub = 1 - m[r0:r1, c0:c1]
+    d = cv2.distanceTransform(sub.astype(np.uint8), cv2.DIST_L2, 5) * grids.config.resolution_m
+    out = np.zeros(grids.shape, dtype=bool)
+    out[r0:r1, c0:c1] = (d <= approach_m) & (sub > 0)
+    return out
+
+
+def disk_mask(grids: OccupancyGrids, xy: tuple[float, float], radius_m: float) -> np.ndarray:
+    m = np.zeros(grids.shape, dtype=np.uint8)
+    r, c = grids.to_cell(*xy)
+    cv2.circle(m, (c, r), max(1, int(radius_m / grids.config.resolution_m)), 1, -1)
+    return m.astype(bool)
+
+
+@dataclass
+class HierarchicalPlanner:
+    """Stateful per episode (current target, blacklist)."""
+
+    config: PlannerConfig = field(default_factory=PlannerConfig)
+    blacklist: dict[str, str] = field(default_factory=dict)
+    _current: Target | None = None
+    _since: int = 0
+
+    def reset(self) -> None:
+        self.blacklist.clear()
+        self._current = None
+        self._since = 0
+
+    def matches(self, o: MappedObject, ctx: PlanContext) -> bool:
+        s = float(o.feature @ ctx.goal_embedding)
+        c = self.config
+        return s >= max(ctx.best_vocabulary_similarity - c.match_margin, c.match_min)
+
+    def is_false_positive(self, o: MappedObject) -> bool:
+        c = self.config
+        return o.n_in_view >= c.tau_obs and o.n_missed > o.n_detections
+
+    def ban(self, key: str, reason: str) -> None:
+        self.blacklist[key] = reason
+        if self._current is not None and self._current.key == key:
+            self._current = None
+
+    def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
+        mask = approach_mask(ctx.grids, o.points, self.config.approach_m)
+        d = ctx.reach[mask]
+        if d.size == 0 or not np.isfinite(d).any():
+            return None
+        c = o.center
+        return Target(
+            mode,
+            f"object:{o.id}",
+            mask,
+            (float(c[0]), float(c[1])),
+            o.id,
+            float(o.confidence),
+            f"{o.label} #{o.id}",
+        )
+
+    def select(self, ctx: PlanContext) -> Target | None:
+        """The waypoint for this step, or None when nothing reachable is left."""
+        c = self.config
+        if self._current is not None:
+            self._since += 1
+            if self._since > c.budget_steps:
+                self.ban(self._current.key, "unreached within the step budget")
+        for o in ctx.objects:
+            key = f"object:{o.id}"
+            if key not in self.blacklist and self.matches(o, ctx) and self.is_false_positive(o):
+                self.ban(key, "failed verification")
+        candidates = [
+            o
+            for o in ctx.objects
+            if f"object:{o.id}" not in self.blacklist and self.matches(o, ctx)
+        ]
+        confident = [o for o in candidates if o.confidence >= c.sigma_obj]
+        pick = self._nearest_object(confident, Mode.GOAL, ctx)
+        if pick is None and c.frontier_choice == FrontierChoice.VALUE:
+            pick = self._nearest_object(
+                [o for o in candidates if o.confidence < c.sigma_obj], Mode.VERIFY, ctx
+            )
+        if pick is None:
+            pick = self._frontier(ctx)
+        if pick is None or self._current is None or pick.key != self._current.key:
+            self._since = 0
+        self._current = pick
+        return pick
+
+    def _nearest_object(
+        self, objs: list[MappedObject], mode: Mode, ctx: PlanContext
+    ) -> Target | None:
+        best, best_d = None, math.inf
+        for o in objs:
+            t = self._object_target(o, mode, ctx)
+            if t is None:
+                continue
+            d = float(ctx.reach[t.goal_mask].min())
+            if d < best_d:
+                best, best_d = t, d
+        return best
+
+    def _frontier(self, ctx: PlanContext) -> Target | None:
+        c = self.config
+        scored: list[tuple[float, Frontier, str]] = []
+        vals = np.nan_to_num(ctx.values, nan=0.0)
+        for f in ctx.grids.frontiers():
+            key = f"frontier:{f.target_cell[0] // 10}:{f.target_cell[1] // 10}"
+            if key in self.blacklist:
+                continue
+            # only the frontier cells the robot can stand on count; one at its feet is visited
+            reach = ctx.reach[f.cells[:, 0], f.cells[:, 1]]
+            ok = np.isfinite(reach) & (reach >= c.frontier_visited_m)
+            if not ok.any():
+                continue
+            d = float(reach[ok].min())
+            cells = f.cells[ok]
+            target = tuple(
+                int(v) for v in cells[int(np.argmin(np.abs(reach[ok] - np.median(reach[ok]))))]
+            )
+            f = Frontier(cells, target, ctx.grids.to_world(*target))  # type: ignore[arg-type]
+            if c.frontier_choice == FrontierChoice.NEAREST:
+                score = -d
+            else:
+                r, col = f.target_cell
+                v = float(vals[max(r - 10, 0) : r + 11, max(col - 10, 0) : col + 11].max())
+                score = v - c.distance_weight * d
+            scored.append((score, f, key))
+        if not scored:
+            return None
+        scored.sort(key=lambda s: -s[0])
+        score, f, key = scored[0]
+        cur = self._current
+        if cur is not None and cur.mode == Mode.EXPLORE and key != cur.key:
+            for s2, f2, k2 in scored:
+                if math.dist(f2.target_xy, cur.xy) < 0.5 and s2 >= score - c.hysteresis:
+                    score, f, key = s2, f2, k2
+                    break
+        mask = np.zeros(ctx.grids.shape, dtype=bool)
+        mask[f.cells[:, 0], f.cells[:, 1]] = True
+        return Target(
+            Mode.EXPLORE,
+            key,
+            mask,
+            f.target_xy,
+            None,
+            score,
+            f"frontier at ({f.target_xy[0]:.1f}, {f.target_xy[1]:.1f})",
+        )

@@ -1,0 +1,1 @@
+"""Map images (PNG) for people and chat clients."""
