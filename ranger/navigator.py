@@ -417,11 +417,17 @@ class Navigator:
                 "random",
             )
         reach = self.local.reach_field(self.grids, pose)
-        for _ in range(3):
+        relaxed = False
+        for _ in range(4):
             if goal_emb is not None:
                 target = self.planner.select(self._context(pose, goal_emb, reach))
             else:
                 target = self._fixed_target(fixed)
+            if target is None and not relaxed:
+                # nothing reachable with the full inflation: try squeezing through with less
+                relaxed = True
+                reach = self.local.reach_field(self.grids, pose, relaxed=True)
+                continue
             if target is None:
                 # nothing to go to: look around once (12 x 30 deg) before giving up
                 if self._scan_turns < 12:

@@ -18,10 +18,11 @@ from ranger.geometry.base import GeometryEstimate, PointMap
 
 @dataclass(frozen=True)
 class PrivilegedGeometryConfig:
-    """stride: point-map pixel stride; max_depth_m: farther points get zero confidence;
-    kf_match_frac: new keyframe when fewer of the active keyframe's points stay in view."""
+    """point_map_width: the point map is about this many pixels wide (stride = width // it);
+    max_depth_m: farther points get zero confidence; kf_match_frac: new keyframe when fewer
+    of the active keyframe's points stay in view."""
 
-    stride: int = 4
+    point_map_width: int = 160
     max_depth_m: float = 6.0
     kf_match_frac: float = 0.333
 
@@ -37,7 +38,8 @@ class PrivilegedGeometry:
     ) -> None:
         self._priv = privileged
         self._cfg = config or PrivilegedGeometryConfig()
-        s = self._cfg.stride
+        s = max(1, intrinsics.width // self._cfg.point_map_width)
+        self._stride = s
         self._intr = intrinsics
         small = intrinsics.scaled(intrinsics.width // s, intrinsics.height // s)
         self._rays = small.pixel_rays().reshape(small.height, small.width, 3)
@@ -63,7 +65,7 @@ class PrivilegedGeometry:
         return float(inside.sum()) / len(pts)
 
     def track(self, frame: Frame, action: Action | None) -> GeometryEstimate:
-        s = self._cfg.stride
+        s = self._stride
         out = self._priv.render()
         T = self._priv.T_world_cam
         depth = out.depth_m[s // 2 :: s, s // 2 :: s][: self._rays.shape[0], : self._rays.shape[1]]

@@ -58,6 +58,8 @@ class OccupancyGrids:
         self.explored = np.zeros(self.shape, dtype=bool)
         self.known_free = np.zeros(self.shape, dtype=bool)
         self.blocked = np.zeros(self.shape, dtype=bool)  # from collisions
+        self.visited = np.zeros(self.shape, dtype=bool)  # cells the robot's centre has been on
+        self._last_cell: tuple[int, int] | None = None
         self.version = 0  # bumped on every change; caches key on it
         self._lo = [n, n]  # bounding box (rows, cols) of everything observed so far
         self._hi = [-1, -1]
@@ -194,6 +196,17 @@ class OccupancyGrids:
         self.known_free[win] |= fp
         self.explored[win] |= fp
         self.blocked[win] &= ~fp
+        # the centre's path since the last pose: physically traversible whatever the map says
+        if (
+            self._last_cell is not None
+            and max(abs(self._last_cell[0] - row), abs(self._last_cell[1] - col)) <= 20
+        ):
+            line = np.zeros(self.shape, dtype=np.uint8)
+            cv2.line(line, (self._last_cell[1], self._last_cell[0]), (col, row), 1, 1)
+            self.visited |= line.astype(bool)
+        if 0 <= row < self.shape[0] and 0 <= col < self.shape[1]:
+            self.visited[row, col] = True
+        self._last_cell = (row, col)
         self._grow(row - k, col - k, row + k, col + k)
 
     def mark_blocked_ahead(self, x_m: float, y_m: float, yaw_rad: float, radius_m: float) -> None:

@@ -137,7 +137,7 @@ class SimSemanticDetector:
 
     def detect(self, frame: Frame, queries: Sequence[str]) -> list[Detection]:
         inst_full, depth_full = self._sem.instances(frame)
-        s = 4
+        s = max(1, inst_full.shape[1] // 160)  # analyse at about 160 px wide
         inst = inst_full[s // 2 :: s, s // 2 :: s]
         depth = depth_full[s // 2 :: s, s // 2 :: s]
         h, w = inst.shape

@@ -27,6 +27,7 @@ class LocalPlannerConfig:
     reached_m: float = 0.1
     escape_radius_m: float = 0.35
     escape_clearance_m: float = 0.08
+    relaxed_radius_m: float = 0.15
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,10 +79,13 @@ class FMMPlanner:
     def __init__(self, config: LocalPlannerConfig | None = None) -> None:
         self.config = config or LocalPlannerConfig()
 
-    def traversible(self, grids: OccupancyGrids, pose: Pose2D) -> np.ndarray:
+    def traversible(self, grids: OccupancyGrids, pose: Pose2D, relaxed: bool = False) -> np.ndarray:
+        """Where the robot's centre may go. relaxed: inflate by relaxed_radius_m instead (a
+        fallback when nothing is reachable with the full inflation)."""
         c = self.config
         clear = grids.clearance_m()
-        trav = clear > c.radius_m + c.inflation_margin_m
+        trav = clear > (c.relaxed_radius_m if relaxed else c.radius_m + c.inflation_margin_m)
+        trav |= grids.visited
         # the robot stands where it is: near it, accept less clearance so that it can leave a
         # tight spot (a pose the inflation alone would call blocked)
         r, col = grids.to_cell(pose.x_m, pose.y_m)
@@ -92,15 +96,15 @@ class FMMPlanner:
         near = (rr - r) ** 2 + (cc - col) ** 2 <= k * k
         trav[win] |= near & (clear[win] > c.escape_clearance_m)
         # where the robot bumped into something unseen, do not plan through again
-        trav &= clear > c.radius_m
+        trav &= (clear > c.relaxed_radius_m) | grids.visited
         trav[max(r - 1, 0) : r + 2, max(col - 1, 0) : col + 2] = True
         return trav
 
-    def reach_field(self, grids: OccupancyGrids, pose: Pose2D) -> np.ndarray:
+    def reach_field(self, grids: OccupancyGrids, pose: Pose2D, relaxed: bool = False) -> np.ndarray:
         """Travel distance (meters) from the robot to every cell over traversible cells (FMM,
         within the observed area plus a margin); inf where unreachable."""
         rs, cs = grids.window(self.config.crop_margin_m)
-        trav = self.traversible(grids, pose)[rs, cs]
+        trav = self.traversible(grids, pose, relaxed)[rs, cs]
         full = np.full(grids.shape, np.inf)
         r, c = grids.to_cell(pose.x_m, pose.y_m)
         lr, lc = r - rs.start, c - cs.start

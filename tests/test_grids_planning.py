@@ -1,0 +1,164 @@
+"""Frontiers, value map, FMM action choice and the blacklist on hand-made grids."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+
+from ranger.envs.base import Action
+from ranger.mapping.grids import GridConfig, OccupancyGrids
+from ranger.mapping.object_map import MappedObject
+from ranger.mapping.value_map import ValueMap
+from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
+from ranger.planning.fmm import FMMPlanner, Pose2D
+from ranger.planning.high_level import (
+    HierarchicalPlanner,
+    Mode,
+    PlanContext,
+    PlannerConfig,
+    disk_mask,
+)
+
+
+def _grids(size_m: float = 6.0) -> OccupancyGrids:
+    return OccupancyGrids(GridConfig(resolution_m=0.05, size_m=size_m), (0.0, 0.0))
+
+
+def _room(g: OccupancyGrids, half: float = 1.5, door: bool = False) -> None:
+    """Explored square room [-half, half]^2 with walls; optional gap (door) in the east wall."""
+    n = g.shape[0]
+    lo, hi = g.to_cell(-half, -half), g.to_cell(half, half)
+    g.explored[lo[0] : hi[0] + 1, lo[1] : hi[1] + 1] = True
+    g.obstacle_hits[lo[0], lo[1] : hi[1] + 1] = 5
+    g.obstacle_hits[hi[0], lo[1] : hi[1] + 1] = 5
+    g.obstacle_hits[lo[0] : hi[0] + 1, lo[1]] = 5
+    g.obstacle_hits[lo[0] : hi[0] + 1, hi[1]] = 5
+    if door:
+        mid = (lo[0] + hi[0]) // 2
+        g.obstacle_hits[mid - 10 : mid + 10, hi[1]] = 0
+    g._grow(0, 0, n - 1, n - 1)
+
+
+def test_frontier_only_at_the_door() -> None:
+    g = _grids()
+    _room(g)
+    assert g.frontiers() == []
+    _room(g, door=True)
+    fr = g.frontiers()
+    assert len(fr) == 1
+    x, y = fr[0].target_xy
+    assert abs(x - 1.5) < 0.1 and abs(y) < 0.3
+
+
+def _object(points: np.ndarray, feat: np.ndarray, conf: float, oid: int = 0) -> MappedObject:
+    return MappedObject(oid, points, feat, conf, Counter({"thing": 1}), n_detections=1)
+
+
+def test_value_map_projects_keyframes_and_objects() -> None:
+    g = _grids()
+    goal = np.array([1.0, 0.0], dtype=np.float32)
+    vm = ValueMap(g, goal)
+    pts = np.array([[0.5, 0.5, 0.0], [0.55, 0.5, 0.0]], dtype=np.float32)
+    kf = Keyframe(
+        0, 0, np.zeros((6, 8, 3), np.uint8), np.eye(4), pts, np.array([0.6, 0.8], np.float32), ()
+    )
+    vm.add_keyframes([kf, kf])
+    v = vm.values([])
+    r, c = g.to_cell(0.5, 0.5)
+    assert math.isclose(float(v[r, c]), 0.6, rel_tol=1e-6)
+    assert np.isnan(v[g.to_cell(-1.0, -1.0)])
+    obj = _object(np.array([[0.5, 0.5, 0.3]]), np.array([1.0, 0.0], np.float32), 0.9)
+    v = vm.values([obj])
+    assert math.isclose(float(v[r, c]), 1.0)  # V = max(s_obj, s_img)
+    weak = _object(np.array([[0.5, 0.5, 0.3]]), np.array([0.0, 1.0], np.float32), 0.9)
+    assert math.isclose(float(vm.values([weak])[r, c]), 0.6, rel_tol=1e-6)
+
+
+def test_fmm_action_choice() -> None:
+    g = _grids()
+    _room(g)
+    fmm = FMMPlanner()
+    goal = disk_mask(g, (1.0, 0.0), 0.1)
+    assert fmm.plan(g, goal, Pose2D(0.0, 0.0, 0.0)).action == Action.MOVE_FORWARD
+    assert fmm.plan(g, goal, Pose2D(0.0, 0.0, math.pi / 2)).action == Action.TURN_RIGHT
+    assert fmm.plan(g, goal, Pose2D(0.0, 0.0, -math.pi / 2)).action == Action.TURN_LEFT
+    reached = fmm.plan(g, goal, Pose2D(1.0, 0.0, 0.0))
+    assert reached.reached and reached.action is None
+    # a wall between robot and goal: the path goes round it, the distance grows
+    straight = fmm.plan(g, goal, Pose2D(-1.0, 0.0, 0.0)).distance_m
+    r0, c = g.to_cell(-0.5, 0.0)
+    g.obstacle_hits[r0 - 12 : r0 + 12, c] = 5
+    g.version += 1
+    around = fmm.plan(g, goal, Pose2D(-1.0, 0.0, 0.0))
+    assert around.distance_m > straight + 0.3
+    assert around.subgoal_xy is not None and abs(around.subgoal_xy[1]) > 0.1
+    # outside the room: unreachable
+    far = disk_mask(g, (2.5, 2.5), 0.1)
+    assert fmm.plan(g, far, Pose2D(0.0, 0.0, 0.0)).action is None
+
+
+def _ctx(g: OccupancyGrids, objs: list[MappedObject], step: int = 0) -> PlanContext:
+    pose = Pose2D(0.0, 0.0, 0.0)
+    reach = FMMPlanner().reach_field(g, pose)
+    return PlanContext(
+        g,
+        objs,
+        np.array([1.0, 0.0], np.float32),
+        1.0,
+        np.full(g.shape, np.nan, np.float32),
+        reach,
+        step,
+    )
+
+
+def test_priority_and_blacklist() -> None:
+    g = _grids()
+    _room(g, door=True)
+    pts = np.array([[1.0, 1.0, 0.4], [1.05, 1.0, 0.4]])
+    goal_feat = np.array([1.0, 0.0], np.float32)
+    planner = HierarchicalPlanner(PlannerConfig(sigma_obj=0.7, tau_obs=3, budget_steps=5))
+    # nothing matches -> frontier (the door)
+    t = planner.select(_ctx(g, [_object(pts, np.array([0.0, 1.0], np.float32), 0.9)]))
+    assert t is not None and t.mode == Mode.EXPLORE
+    # a low-confidence match is a waypoint to verify, a confident one the goal
+    weak = _object(pts, goal_feat, 0.5)
+    t = planner.select(_ctx(g, [weak]))
+    assert t is not None and t.mode == Mode.VERIFY and t.object_id == 0
+    strong = _object(pts, goal_feat, 0.9, oid=1)
+    t = planner.select(_ctx(g, [weak, strong]))
+    assert t is not None and t.mode == Mode.GOAL and t.object_id == 1
+    # seen tau_obs times, mostly missed -> false positive, blacklisted
+    strong.n_in_view, strong.n_missed = 3, 3
+    t = planner.select(_ctx(g, [strong]))
+    assert "object:1" in planner.blacklist and (t is None or t.object_id != 1)
+    # a target that stays unreached past the budget is blacklisted
+    planner = HierarchicalPlanner(PlannerConfig(budget_steps=5))
+    first = planner.select(_ctx(g, []))
+    assert first is not None
+    for _ in range(6):
+        planner.select(_ctx(g, []))
+    assert planner.blacklist.get(first.key) == "unreached within the step budget"
+
+
+def test_keyframe_memory_is_bounded() -> None:
+    mem = KeyframeMemory(MemoryConfig(max_keyframes=5))
+    for i in range(20):
+        T = np.eye(4)
+        T[0, 3] = 0.01 * i if i < 10 else float(i)  # ten near-duplicates, then spread out
+        mem.add(
+            Keyframe(
+                i,
+                i,
+                np.zeros((2, 2, 3), np.uint8),
+                T,
+                np.zeros((0, 3), np.float32),
+                np.zeros(2, np.float32),
+                (),
+            )
+        )
+        assert len(mem) <= 5
+    kept = [k.index for k in mem]
+    assert 19 in kept and mem.dropped == 15
+    assert sum(1 for i in kept if i < 10) <= 1  # redundant ones went first

@@ -1,0 +1,164 @@
+"""Perception backends, the navigator end to end per preset, map images, the eval runner."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ranger.envs.base import Action
+from ranger.envs.sim.agent import AgentState
+from ranger.envs.sim.config import CameraConfig, SimConfig
+from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.envs.sim.episodes import SceneRef, generate_episodes
+from ranger.envs.sim.views import look_at_object
+from ranger.eval.runner import EvalConfig, format_table, run_eval
+from ranger.navigator import StopReason
+from ranger.perception.sim_sensor import (
+    SimDetectorNoise,
+    SimEmbedder,
+    SimMaskSegmenter,
+    SimSemanticDetector,
+)
+from ranger.perception.text_encoder import MiniLMTextEncoder
+from ranger.presets import PRESETS, build_sim_navigator, get_preset
+from ranger.viz.maps import MAX_SIDE_PX, render_nav_map, render_value_map
+
+
+@pytest.fixture(scope="module")
+def text() -> MiniLMTextEncoder:
+    return MiniLMTextEncoder()
+
+
+@pytest.fixture(scope="module")
+def world(small_scene) -> SimWorld:  # type: ignore[no-untyped-def]
+    return SimWorld(small_scene, SimConfig(camera=CameraConfig(160, 120)))
+
+
+def test_text_encoder_is_offline_and_semantic(text: MiniLMTextEncoder) -> None:
+    e = text.encode(["toilet", "the toilet", "sofa", "couch"])
+    assert e.shape == (4, 384)
+    assert np.allclose(np.linalg.norm(e, axis=1), 1.0, atol=1e-5)
+    assert e[0] @ e[1] > 0.8 and e[2] @ e[3] > 0.8 and e[0] @ e[2] < 0.6
+
+
+def test_semantic_sensor(world: SimWorld, text: MiniLMTextEncoder) -> None:
+    bed = world.scene.objects_of("bed")[0]
+    env = SimEnv(world)
+    start = look_at_object(world, bed)
+    assert start is not None
+    frame = env.reset(start)
+    clean = SimSemanticDetector(env.privileged, text, SimDetectorNoise(enabled=False))
+    dets = clean.detect(frame, ["bed", "chair"])
+    assert [d.label for d in dets].count("bed") == 1 and all(
+        d.label in ("bed", "chair") for d in dets
+    )
+    assert all(0.05 <= d.score <= 0.99 for d in dets)
+    masks = SimMaskSegmenter(env.privileged).segment(frame, dets)
+    bed_mask = masks[[d.label for d in dets].index("bed")]
+    inst = env.privileged.render().instance_ids
+    assert (inst[bed_mask] == bed.id).all() and bed_mask.sum() > 50
+    emb = SimEmbedder(env.privileged, text)
+    f = emb.embed_regions(frame, [bed_mask])[0]
+    assert f @ text.encode(["bed"])[0] > 0.99
+    # free text grounds to categories; noise is seeded
+    grounded = clean.grounded_categories("a place to sleep")
+    assert (
+        "bed" in grounded
+        and "toilet" not in grounded
+        and clean.grounded_categories("bed") == ["bed"]
+    )
+    a = SimSemanticDetector(env.privileged, text, seed=3).detect(frame, ["bed"])
+    b = SimSemanticDetector(env.privileged, text, seed=3).detect(frame, ["bed"])
+    assert [(d.label, d.score, d.box_xyxy) for d in a] == [
+        (d.label, d.score, d.box_xyxy) for d in b
+    ]
+    env.act(Action.TURN_LEFT)
+    with pytest.raises(ValueError, match="frame 0"):
+        clean.detect(frame, ["bed"])
+
+
+def _easy_episode(world: SimWorld, category: str):  # type: ignore[no-untyped-def]
+    eps = [
+        e
+        for e in generate_episodes(world, SceneRef(seed=1, num_rooms=4), 30, seed=0)
+        if e.category == category
+    ]
+    return min(eps, key=lambda e: e.geodesic_distance_m)
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_one_episode_per_preset(world: SimWorld, text: MiniLMTextEncoder, name: str) -> None:
+    ep = _easy_episode(world, "bed")
+    env = SimEnv(world, seed=0)
+    env.reset(AgentState(ep.start_x_m, ep.start_y_m, ep.start_yaw_rad))
+    nav = build_sim_navigator(get_preset(name), env, text)
+    events = []
+    nav.subscribe(events.append)
+    res = nav.find("bed", max_steps=120)
+    assert 1 <= res.steps <= 120 and len(events) == res.steps
+    assert res.path_length_m >= 0 and all(t >= 0 for t in res.agent_step_ms)
+    if name != "random":
+        assert res.found and res.reason == StopReason.REACHED and res.object is not None
+        assert res.object.label == "bed"
+        # ground truth agrees: stopped within success distance of a view point
+        st = env.privileged.state
+        assert world.geodesic_to_goal("bed", st.x_m, st.y_m) < 0.1
+        img = render_nav_map(nav.grids, nav.trajectory, list(nav.objects), events[-1].target_xy)
+        assert max(img.shape[:2]) <= MAX_SIDE_PX and img.dtype == np.uint8
+        assert nav._value is not None
+        vimg = render_value_map(nav.grids, nav._value.values(list(nav.objects)), nav.trajectory)
+        assert max(vimg.shape[:2]) <= MAX_SIDE_PX
+
+
+def test_go_to_point_and_object(world: SimWorld, text: MiniLMTextEncoder) -> None:
+    ep = _easy_episode(world, "bed")
+    env = SimEnv(world, seed=0)
+    env.reset(AgentState(ep.start_x_m, ep.start_y_m, ep.start_yaw_rad))
+    nav = build_sim_navigator(get_preset("privileged"), env, text)
+    res = nav.find("bed", 120)
+    assert res.found and res.object is not None
+    with pytest.raises(ValueError, match="no mapped object with id 999"):
+        nav.go_to(999)
+    with pytest.raises(ValueError, match="must not be empty"):
+        nav.find("  ")
+    x, y = ep.start_x_m, ep.start_y_m
+    back = nav.go_to((x, y), 150)
+    assert back.reason == StopReason.REACHED
+    st = env.privileged.state
+    assert math.hypot(st.x_m - x, st.y_m - y) < 0.4
+    again = nav.go_to(res.object.id, 150)
+    assert (
+        again.reason == StopReason.REACHED
+        and again.object is not None
+        and again.object.id == res.object.id
+    )
+
+
+def test_eval_runner_report_fields() -> None:
+    rep = run_eval(
+        EvalConfig(
+            "privileged", scenes=1, episodes_per_scene=1, seed=5, max_steps=15, width=80, height=60
+        )
+    )
+    for k in (
+        "sr",
+        "spl",
+        "soft_spl",
+        "dtg",
+        "mean_steps",
+        "step_ms_median",
+        "step_ms_p90",
+        "peak_rss_mb",
+        "episodes",
+        "preset",
+        "seed",
+        "commit",
+        "records",
+    ):
+        assert k in rep
+    assert rep["episodes"] == 1 and len(rep["records"]) == 1  # type: ignore[arg-type]
+    assert "privileged" in format_table([rep])
+    with pytest.raises(ValueError, match="unknown preset"):
+        run_eval(EvalConfig("nope"))

@@ -1,0 +1,91 @@
+"""Association and fusion of detections into objects."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ranger.mapping.object_map import (
+    ObjectMap,
+    ObjectMapConfig,
+    ObjectObservation,
+    geometric_overlap,
+    voxel_downsample,
+)
+
+
+def _box_points(
+    lo: tuple[float, float, float], hi: tuple[float, float, float], n: int = 400, seed: int = 0
+) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(lo, hi, size=(n, 3))
+
+
+def _feat(i: int, dim: int = 8) -> np.ndarray:
+    v = np.zeros(dim, dtype=np.float32)
+    v[i] = 1.0
+    return v
+
+
+def test_partial_views_of_one_object_merge() -> None:
+    m = ObjectMap()
+    front = _box_points((0, 0, 0), (1.0, 0.3, 0.5))
+    side = _box_points((0.6, 0, 0), (1.0, 1.0, 0.5), seed=1)
+    ids = m.update([ObjectObservation("bed", 0.6, front, _feat(0))], step=0)
+    ids += m.update([ObjectObservation("bed", 0.9, side, _feat(0))], step=1)
+    assert ids == [0, 0] and len(m) == 1
+    o = m.get(0)
+    assert o is not None
+    assert o.confidence == 0.9 and o.n_detections == 2
+    lo, hi = o.bbox
+    assert np.allclose(lo[:2], [0, 0], atol=0.05) and np.allclose(hi[:2], [1.0, 1.0], atol=0.05)
+
+
+def test_same_label_far_apart_stays_separate_and_labels_fuse_by_count() -> None:
+    m = ObjectMap()
+    a = _box_points((0, 0, 0), (0.5, 0.5, 0.9))
+    b = _box_points((2, 0, 0), (2.5, 0.5, 0.9))
+    m.update(
+        [
+            ObjectObservation("chair", 0.8, a, _feat(0)),
+            ObjectObservation("chair", 0.8, b, _feat(0)),
+        ],
+        0,
+    )
+    assert len(m) == 2
+    # a confusion on the first chair (a related feature, cosine 0.6) merges by geometry; the
+    # majority label wins, the feature moves by its count weight
+    sofa = np.zeros(8, dtype=np.float32)
+    sofa[:2] = (0.6, 0.8)
+    m.update([ObjectObservation("sofa", 0.5, a, sofa)], 1)
+    m.update([ObjectObservation("chair", 0.7, a, _feat(0))], 2)
+    o = m.get(0)
+    assert o is not None and o.label == "chair" and o.n_detections == 3
+    assert np.isclose(np.linalg.norm(o.feature), 1.0)
+    assert o.feature[0] > o.feature[1] > 0
+    # an unrelated feature (cosine 0) on the same points does not merge: s = 0.5 < tau
+    m.update([ObjectObservation("lamp", 0.5, a, _feat(2))], 3)
+    assert len(m) == 3
+
+
+def test_different_labels_without_overlap_make_new_objects() -> None:
+    m = ObjectMap(ObjectMapConfig(tau=0.55))
+    a = _box_points((0, 0, 0), (0.5, 0.5, 0.5))
+    near = _box_points((0.7, 0, 0), (1.2, 0.5, 0.5))
+    m.update([ObjectObservation("toilet", 0.9, a, _feat(0))], 0)
+    m.update([ObjectObservation("sink", 0.9, near, _feat(1))], 1)
+    assert len(m) == 2
+
+
+def test_geometric_overlap_and_downsampling() -> None:
+    a = _box_points((0, 0, 0), (1, 1, 1), 2000)
+    assert geometric_overlap(a, a, 0.1) == 1.0
+    assert geometric_overlap(a, a + 5.0, 0.1) == 0.0
+    part = a[a[:, 0] < 0.3]
+    assert geometric_overlap(part, a, 0.1) == 1.0
+    d = voxel_downsample(a, 0.25)
+    assert len(d) <= 64 and len(d) > 40
+
+
+def test_tiny_observations_are_ignored() -> None:
+    m = ObjectMap(ObjectMapConfig(min_points=8))
+    assert m.update([ObjectObservation("plant", 0.9, np.zeros((3, 3)), _feat(0))], 0) == [-1]
+    assert len(m) == 0
