@@ -44,12 +44,14 @@ class StopReason(StrEnum):
 class NavigatorSettings:
     """Loop settings: perception on every frame or on keyframes only, the vocabulary the
     detector is prompted with besides the goal, and a random-walk policy for the floor
-    baseline (stop_probability per step)."""
+    baseline (stop_probability per step); initial_scan_turns: turns in place at the start of
+    a fresh map (a look around costs steps but no path length) unless a goal shows up."""
 
     perceive_every_frame: bool = True
     vocabulary: tuple[str, ...] = ()
     random_policy: bool = False
     random_stop_probability: float = 0.01
+    initial_scan_turns: int = 11
     seed: int = 0
 
 
@@ -435,6 +437,8 @@ class Navigator:
                     return Action.TURN_LEFT, None, "scan"
                 return None, None, "done"
             self._scan_turns = 0
+            if target.mode == Mode.EXPLORE and self.steps < self.config.settings.initial_scan_turns:
+                return Action.TURN_LEFT, target, "scan"
             plan = self.local.plan(self.grids, target.goal_mask, pose, reach)
             if plan.reached:
                 act = self._arrived(pose, target)

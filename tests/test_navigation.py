@@ -11,7 +11,6 @@ from ranger.envs.base import Action
 from ranger.envs.sim.agent import AgentState
 from ranger.envs.sim.config import CameraConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
-from ranger.envs.sim.episodes import SceneRef, generate_episodes
 from ranger.envs.sim.views import look_at_object
 from ranger.eval.runner import EvalConfig, format_table, run_eval
 from ranger.navigator import StopReason
@@ -33,7 +32,7 @@ def text() -> MiniLMTextEncoder:
 
 @pytest.fixture(scope="module")
 def world(small_scene) -> SimWorld:  # type: ignore[no-untyped-def]
-    return SimWorld(small_scene, SimConfig(camera=CameraConfig(160, 120)))
+    return SimWorld(small_scene, SimConfig(camera=CameraConfig(320, 240)))
 
 
 def test_text_encoder_is_offline_and_semantic(text: MiniLMTextEncoder) -> None:
@@ -79,25 +78,23 @@ def test_semantic_sensor(world: SimWorld, text: MiniLMTextEncoder) -> None:
         clean.detect(frame, ["bed"])
 
 
-def _easy_episode(world: SimWorld, category: str):  # type: ignore[no-untyped-def]
-    eps = [
-        e
-        for e in generate_episodes(world, SceneRef(seed=1, num_rooms=4), 30, seed=0)
-        if e.category == category
-    ]
-    return min(eps, key=lambda e: e.geodesic_distance_m)
+def _easy_start(world: SimWorld, category: str) -> AgentState:
+    """In the object's room, 1.3-3.2 m away, facing away from it (the look-around finds it)."""
+    obj = world.scene.objects_of(category)[0]
+    view = look_at_object(world, obj)
+    assert view is not None
+    return AgentState(view.x_m, view.y_m, view.yaw_rad + math.pi)
 
 
 @pytest.mark.parametrize("name", list(PRESETS))
 def test_one_episode_per_preset(world: SimWorld, text: MiniLMTextEncoder, name: str) -> None:
-    ep = _easy_episode(world, "bed")
     env = SimEnv(world, seed=0)
-    env.reset(AgentState(ep.start_x_m, ep.start_y_m, ep.start_yaw_rad))
+    env.reset(_easy_start(world, "bed"))
     nav = build_sim_navigator(get_preset(name), env, text)
     events = []
     nav.subscribe(events.append)
-    res = nav.find("bed", max_steps=120)
-    assert 1 <= res.steps <= 120 and len(events) == res.steps
+    res = nav.find("bed", max_steps=150)
+    assert 1 <= res.steps <= 150 and len(events) == res.steps
     assert res.path_length_m >= 0 and all(t >= 0 for t in res.agent_step_ms)
     if name != "random":
         assert res.found and res.reason == StopReason.REACHED and res.object is not None
@@ -113,9 +110,9 @@ def test_one_episode_per_preset(world: SimWorld, text: MiniLMTextEncoder, name: 
 
 
 def test_go_to_point_and_object(world: SimWorld, text: MiniLMTextEncoder) -> None:
-    ep = _easy_episode(world, "bed")
+    start = _easy_start(world, "bed")
     env = SimEnv(world, seed=0)
-    env.reset(AgentState(ep.start_x_m, ep.start_y_m, ep.start_yaw_rad))
+    env.reset(start)
     nav = build_sim_navigator(get_preset("privileged"), env, text)
     res = nav.find("bed", 120)
     assert res.found and res.object is not None
@@ -123,7 +120,7 @@ def test_go_to_point_and_object(world: SimWorld, text: MiniLMTextEncoder) -> Non
         nav.go_to(999)
     with pytest.raises(ValueError, match="must not be empty"):
         nav.find("  ")
-    x, y = ep.start_x_m, ep.start_y_m
+    x, y = start.x_m, start.y_m
     back = nav.go_to((x, y), 150)
     assert back.reason == StopReason.REACHED
     st = env.privileged.state

@@ -92,6 +92,17 @@ class OccupancyGrids:
         r = self.config.resolution_m
         return self.origin_xy[0] + (col + 0.5) * r, self.origin_xy[1] + (row + 0.5) * r
 
+    def cells_to_world(self, cells: np.ndarray) -> np.ndarray:
+        """(N, 2) world (x, y) of cell centres given (N, 2) (row, col)."""
+        r = self.config.resolution_m
+        return np.stack(
+            [
+                self.origin_xy[0] + (cells[:, 1] + 0.5) * r,
+                self.origin_xy[1] + (cells[:, 0] + 0.5) * r,
+            ],
+            1,
+        )
+
     def cells_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rows, cols of world points (N, >=2) and a mask of those inside the grid."""
         r = self.config.resolution_m

@@ -17,7 +17,8 @@ Detector noise model (seeded, per visible instance of a grounded category):
 
 Embeddings: texts through MiniLM (text_encoder.py). The embedding of an image region is
 the area-weighted mean of the MiniLM embeddings of the category names visible in it
-(from the instance image), renormalised. This keeps CLIP's key property for the method -
+(from the instance image), renormalised; for whole views, structure (wall, floor, ceiling)
+is left out. This keeps CLIP's key property for the method -
 images and texts in one space, views of a bathroom close to "toilet" - without weights.
 """
 
@@ -263,8 +264,13 @@ class SimEmbedder:
         return normalize(w @ self._label_emb).astype(np.float32)
 
     def embed_frame(self, frame: Frame) -> np.ndarray:
+        """Area-weighted label embedding of the objects in view (walls, floor and ceiling are
+        left out: they fill most of every view and would make all views alike)."""
         inst, _ = self._sem.instances(frame)
-        return self._mean(inst[2::4, 2::4])
+        sub = inst[2::4, 2::4]
+        keep = sub >= 0
+        keep[keep] = ~self._sem.structure[self._sem.instance_category[sub[keep]]]
+        return self._mean(np.where(keep, sub, -1))
 
     def embed_regions(self, frame: Frame, masks: Sequence[np.ndarray]) -> np.ndarray:
         inst, _ = self._sem.instances(frame)

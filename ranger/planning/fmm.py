@@ -86,15 +86,16 @@ class FMMPlanner:
         clear = grids.clearance_m()
         trav = clear > (c.relaxed_radius_m if relaxed else c.radius_m + c.inflation_margin_m)
         trav |= grids.visited
-        # the robot stands where it is: near it, accept less clearance so that it can leave a
-        # tight spot (a pose the inflation alone would call blocked)
+        # the robot stands where it is: when the inflation says its own cell is blocked, let
+        # it leave through nearby cells that are no closer to obstacles than it is now
         r, col = grids.to_cell(pose.x_m, pose.y_m)
-        k = int(round(c.escape_radius_m / grids.config.resolution_m))
-        r0, c0 = max(r - k, 0), max(col - k, 0)
-        win = (slice(r0, r + k + 1), slice(c0, col + k + 1))
-        rr, cc = np.mgrid[win]
-        near = (rr - r) ** 2 + (cc - col) ** 2 <= k * k
-        trav[win] |= near & (clear[win] > c.escape_clearance_m)
+        if 0 <= r < grids.shape[0] and 0 <= col < grids.shape[1] and not trav[r, col]:
+            k = int(round(c.escape_radius_m / grids.config.resolution_m))
+            win = (slice(max(r - k, 0), r + k + 1), slice(max(col - k, 0), col + k + 1))
+            rr, cc = np.mgrid[win]
+            near = (rr - r) ** 2 + (cc - col) ** 2 <= k * k
+            here = float(clear[r, col])
+            trav[win] |= near & (clear[win] >= max(here - 0.01, c.escape_clearance_m))
         # where the robot bumped into something unseen, do not plan through again
         trav &= (clear > c.relaxed_radius_m) | grids.visited
         trav[max(r - 1, 0) : r + 2, max(col - 1, 0) : col + 2] = True

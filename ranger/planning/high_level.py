@@ -48,7 +48,9 @@ class PlannerConfig:
     distance from the object's points; budget_steps: steps before an unreached target is
     blacklisted; distance_weight: value lost per meter of travel; hysteresis: score margin a
     new frontier needs to replace the current one; frontier_visited_m: frontiers this close
-    to the robot are being explored already."""
+    to the robot are being explored already; stall_steps: steps without getting 0.25 m
+    closer before a target is given up; ban_radius_m: frontiers this close to a banned one
+    are banned too."""
 
     sigma_obj: float = 0.7
     tau_obs: int = 4
@@ -56,10 +58,12 @@ class PlannerConfig:
     match_min: float = 0.45
     approach_m: float = 0.8
     budget_steps: int = 80
-    distance_weight: float = 0.03
-    hysteresis: float = 0.05
+    distance_weight: float = 0.04
+    hysteresis: float = 0.25
     frontier_choice: FrontierChoice = FrontierChoice.VALUE
     frontier_visited_m: float = 0.3
+    stall_steps: int = 25
+    ban_radius_m: float = 0.6
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,11 +123,17 @@ class HierarchicalPlanner:
     blacklist: dict[str, str] = field(default_factory=dict)
     _current: Target | None = None
     _since: int = 0
+    _best_distance: float = math.inf
+    _last_progress: int = 0
+    _banned_xy: list[tuple[float, float]] = field(default_factory=list)
 
     def reset(self) -> None:
         self.blacklist.clear()
+        self._banned_xy.clear()
         self._current = None
         self._since = 0
+        self._best_distance = math.inf
+        self._last_progress = 0
 
     def matches(self, o: MappedObject, ctx: PlanContext) -> bool:
         s = float(o.feature @ ctx.goal_embedding)
@@ -137,6 +147,8 @@ class HierarchicalPlanner:
     def ban(self, key: str, reason: str) -> None:
         self.blacklist[key] = reason
         if self._current is not None and self._current.key == key:
+            if self._current.mode == Mode.EXPLORE:
+                self._banned_xy.append(self._current.xy)  # the whole neighbourhood, not one cell
             self._current = None
 
     def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
@@ -160,8 +172,17 @@ class HierarchicalPlanner:
         c = self.config
         if self._current is not None:
             self._since += 1
+            d = (
+                float(ctx.reach[self._current.goal_mask].min())
+                if self._current.goal_mask.any()
+                else math.inf
+            )
+            if d < self._best_distance - 0.25:
+                self._best_distance, self._last_progress = d, self._since
             if self._since > c.budget_steps:
                 self.ban(self._current.key, "unreached within the step budget")
+            elif self._since - self._last_progress > c.stall_steps:
+                self.ban(self._current.key, "no progress")
         for o in ctx.objects:
             key = f"object:{o.id}"
             if key not in self.blacklist and self.matches(o, ctx) and self.is_false_positive(o):
@@ -181,6 +202,7 @@ class HierarchicalPlanner:
             pick = self._frontier(ctx)
         if pick is None or self._current is None or pick.key != self._current.key:
             self._since = 0
+            self._best_distance, self._last_progress = math.inf, 0
         self._current = pick
         return pick
 
@@ -203,7 +225,9 @@ class HierarchicalPlanner:
         vals = np.nan_to_num(ctx.values, nan=0.0)
         for f in ctx.grids.frontiers():
             key = f"frontier:{f.target_cell[0] // 10}:{f.target_cell[1] // 10}"
-            if key in self.blacklist:
+            if key in self.blacklist or any(
+                math.dist(f.target_xy, b) < c.ban_radius_m for b in self._banned_xy
+            ):
                 continue
             # only the frontier cells the robot can stand on count; one at its feet is visited
             reach = ctx.reach[f.cells[:, 0], f.cells[:, 1]]
@@ -229,9 +253,19 @@ class HierarchicalPlanner:
         score, f, key = scored[0]
         cur = self._current
         if cur is not None and cur.mode == Mode.EXPLORE and key != cur.key:
-            for s2, f2, k2 in scored:
-                if math.dist(f2.target_xy, cur.xy) < 0.5 and s2 >= score - c.hysteresis:
-                    score, f, key = s2, f2, k2
+            # stay with the frontier being approached (its cells drift as the map grows)
+            # unless another one is clearly better: oscillating between far-apart frontiers
+            # wastes the step budget
+            for s2, f2, _k2 in scored:
+                near = float(
+                    np.min(
+                        np.linalg.norm(
+                            ctx.grids.cells_to_world(f2.cells) - np.asarray(cur.xy), axis=1
+                        )
+                    )
+                )
+                if near < 1.0 and s2 >= score - c.hysteresis:
+                    score, f, key = s2, f2, cur.key
                     break
         mask = np.zeros(ctx.grids.shape, dtype=bool)
         mask[f.cells[:, 0], f.cells[:, 1]] = True
