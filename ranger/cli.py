@@ -92,6 +92,15 @@ def _write_png(path: Path, rgb: np.ndarray) -> None:
     tmp.replace(path)
 
 
+def _write_json(path: Path, doc: object) -> None:
+    """Write JSON through a temporary file, so no half-written report is left behind."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.replace(path)
+    typer.echo(f"wrote {path}")
+
+
 def _object_table(world: SimWorld) -> str:
     from ranger.envs.sim.categories import OBJECTNAV_CATEGORIES
 
@@ -269,9 +278,7 @@ def sim_bench(
     for k, v in res.items():
         typer.echo(f"{k:<{width}}  {v:.1f}" if isinstance(v, float) else f"{k:<{width}}  {v}")
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(res, indent=1))
-        typer.echo(f"wrote {json_out}")
+        _write_json(json_out, res)
 
 
 @app.command("demo")
@@ -279,18 +286,30 @@ def demo(
     out: Annotated[Path, typer.Option(help="Folder for the demo's images.")] = Path("out/demo"),
     seed: SeedOpt = 0,
     rooms: RoomsOpt = None,
+    query: Annotated[str, typer.Option(help="What to find (free text).")] = "toilet",
+    preset: Annotated[str, typer.Option(help="Navigation preset.")] = "privileged",
+    max_steps: Annotated[int, typer.Option(help="Step limit (Habitat default 500).")] = 500,
 ) -> None:
-    """Build an apartment, render what the robot sees and print where the objects are."""
+    """Build an apartment, show what the robot sees, then let it find something."""
     from ranger.envs.sim.categories import OBJECTNAV_CATEGORIES
+    from ranger.envs.sim.env import SimEnv
+    from ranger.envs.sim.episodes import SceneRef, generate_episodes
     from ranger.envs.sim.topdown import render_topdown
     from ranger.envs.sim.views import look_at_object
+    from ranger.navigator import StepEvent
+    from ranger.perception.text_encoder import MiniLMTextEncoder
+    from ranger.presets import build_sim_navigator, get_preset
+    from ranger.viz.maps import render_nav_map, render_value_map
 
+    try:
+        nav_preset = get_preset(preset)
+    except ValueError as err:
+        raise _fail(str(err)) from None
     world = _world(seed, rooms, None)
     sc = world.scene
     typer.echo(
         f"scene {sc.name}: {len(sc.rooms)} rooms ({', '.join(r.type.value for r in sc.rooms)}), {len(sc.triangles)} triangles"
     )
-    _write_png(out / "map.png", render_topdown(sc, world.navgrid))
     for cat in OBJECTNAV_CATEGORIES:
         objs = sc.objects_of(cat)
         state = next((s for o in objs if (s := look_at_object(world, o)) is not None), None)
@@ -300,7 +319,57 @@ def demo(
                 world.renderer.render(state.T_world_cam(world.config.agent.camera_height_m)).rgb,
             )
     typer.echo(_object_table(world))
-    typer.echo(f"images in {out}/ (map.png, view_<category>.png)")
+
+    category = query.strip().replace(" ", "_")
+    env = SimEnv(world, seed=seed)
+    if category in OBJECTNAV_CATEGORIES and world.goal(category).view_points.any():
+        ep = generate_episodes(
+            world, SceneRef(seed=seed, num_rooms=rooms), 1, seed, categories=(category,)
+        )[0]
+        from ranger.envs.sim.agent import AgentState
+
+        env.reset(AgentState(ep.start_x_m, ep.start_y_m, ep.start_yaw_rad))
+        typer.echo(
+            f"\nfind {query!r}: start ({ep.start_x_m:.2f}, {ep.start_y_m:.2f}), shortest path {ep.geodesic_distance_m:.2f} m"
+        )
+    else:
+        env.reset()
+        typer.echo(f"\nfind {query!r} from a random start")
+    nav = build_sim_navigator(nav_preset, env, MiniLMTextEncoder(), seed=seed)
+
+    def show(ev: StepEvent) -> None:
+        if ev.step % 20 == 0 or ev.action.value == "stop":
+            typer.echo(
+                f"  step {ev.step:3d}  {ev.mode:<8} {ev.action.value:<12} at ({ev.pose.x_m:5.2f}, {ev.pose.y_m:5.2f})  -> {ev.target}"
+            )
+
+    nav.subscribe(show)
+    res = nav.find(query, max_steps)
+    assert nav.grids is not None
+    _write_png(
+        out / "map.png",
+        render_topdown(sc, world.navgrid, trajectory_xy=[(p.x_m, p.y_m) for p in nav.trajectory]),
+    )
+    _write_png(out / "nav_map.png", render_nav_map(nav.grids, nav.trajectory, list(nav.objects)))
+    if nav._value is not None:
+        _write_png(
+            out / "value_map.png",
+            render_value_map(nav.grids, nav._value.values(list(nav.objects)), nav.trajectory),
+        )
+    where = f" at {tuple(round(v, 2) for v in res.object.position)}" if res.object else ""
+    typer.echo(
+        f"result: found={res.found} ({res.reason.value}) {res.object.label if res.object else ''}{where}, {res.steps} steps, {res.path_length_m:.1f} m walked"
+    )
+    truth = env.privileged.state
+    if category in OBJECTNAV_CATEGORIES:
+        d = world.geodesic_to_goal(category, truth.x_m, truth.y_m)
+        ok = res.found and d < 0.1
+        typer.echo(
+            f"ground truth: {d:.2f} m from the nearest {category} view point -> {'SUCCESS' if ok else 'failure'}"
+        )
+    typer.echo(
+        f"images in {out}/ (view_<category>.png, map.png with the path, nav_map.png, value_map.png)"
+    )
 
 
 @app.command("eval")
@@ -343,11 +412,7 @@ def eval_cmd(
         "perception: the simulator's semantic sensor with its noise model; metrics from simulator ground truth"
     )
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = json_out.with_name(f".{json_out.name}.tmp")
-        tmp.write_text(json.dumps(report, indent=1))
-        tmp.replace(json_out)
-        typer.echo(f"wrote {json_out}")
+        _write_json(json_out, report)
 
 
 def main() -> None:

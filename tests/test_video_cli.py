@@ -109,3 +109,51 @@ def test_cli_commands(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "num_rooms" in res.output
     res = r.invoke(app, ["sim", "render", "--x", "1.0"])
     assert res.exit_code == 2 and "both --x and --y" in res.output
+
+
+def test_cli_eval_and_demo(tmp_path: Path) -> None:
+    r = CliRunner()
+    out = tmp_path / "eval.json"
+    res = r.invoke(
+        app,
+        [
+            "eval",
+            "--preset",
+            "random",
+            "--scenes",
+            "1",
+            "--episodes-per-scene",
+            "2",
+            "--max-steps",
+            "5",
+            "--width",
+            "80",
+            "--height",
+            "60",
+            "--json",
+            str(out),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    doc = json.loads(out.read_text())
+    assert doc["episodes"] == 2 and doc["preset"] == "random" and "SR" in res.output
+    res = r.invoke(app, ["eval", "--preset", "nope"])
+    assert res.exit_code == 2 and "unknown preset 'nope'" in res.output
+    res = r.invoke(
+        app,
+        [
+            "demo",
+            "--seed",
+            "1",
+            "--rooms",
+            "4",
+            "--max-steps",
+            "3",
+            "--out",
+            str(tmp_path / "demo"),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert "result:" in res.output and "ground truth:" in res.output
+    for name in ("map.png", "nav_map.png", "value_map.png", "view_toilet.png"):
+        assert (tmp_path / "demo" / name).is_file(), name
