@@ -418,13 +418,15 @@ class Navigator:
                 None,
                 "random",
             )
-        reach = self.local.reach_field(self.grids, pose)
+        fixed_target = self._fixed_target(fixed) if goal_emb is None else None
+        include = fixed_target.goal_mask if fixed_target is not None else None
+        reach = self.local.reach_field(self.grids, pose, include=include)
         relaxed = False
         for _ in range(4):
             if goal_emb is not None:
                 target = self.planner.select(self._context(pose, goal_emb, reach))
             else:
-                target = self._fixed_target(fixed)
+                target = fixed_target
             if target is None and not relaxed:
                 # nothing reachable with the full inflation: try squeezing through with less
                 relaxed = True
@@ -454,6 +456,12 @@ class Navigator:
                 return Action.TURN_LEFT, target, target.mode.value
             if plan.action is None:
                 if goal_emb is None:
+                    if not relaxed:
+                        relaxed = True
+                        reach = self.local.reach_field(
+                            self.grids, pose, relaxed=True, include=include
+                        )
+                        continue
                     return None, target, target.mode.value
                 self.planner.ban(target.key, "unreachable")
                 continue

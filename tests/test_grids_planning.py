@@ -162,3 +162,13 @@ def test_keyframe_memory_is_bounded() -> None:
     kept = [k.index for k in mem]
     assert 19 in kept and mem.dropped == 15
     assert sum(1 for i in kept if i < 10) <= 1  # redundant ones went first
+
+
+def test_footprint_at_the_map_edge() -> None:
+    # regression: windows near the upper map edges were not clipped and broke broadcasting
+    g = _grids(size_m=2.0)
+    x, y = g.to_world(g.shape[0] - 1, g.shape[1] - 1)
+    g.mark_footprint(x, y, 0.18)
+    assert g.known_free[-1, -1]
+    trav = FMMPlanner().traversible(g, Pose2D(x, y, 0.0))
+    assert trav.shape == g.shape

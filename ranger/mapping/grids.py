@@ -201,7 +201,11 @@ class OccupancyGrids:
         r = self.config.resolution_m
         row, col = self.to_cell(x_m, y_m)
         k = max(1, int(radius_m / r))
-        win = (slice(max(row - k, 0), row + k + 1), slice(max(col - k, 0), col + k + 1))
+        h, w = self.shape
+        win = (
+            slice(max(row - k, 0), min(row + k + 1, h)),
+            slice(max(col - k, 0), min(col + k + 1, w)),
+        )
         rr, cc = np.mgrid[win]
         fp = (rr - row) ** 2 + (cc - col) ** 2 <= k * k
         self.known_free[win] |= fp

@@ -91,7 +91,11 @@ class FMMPlanner:
         r, col = grids.to_cell(pose.x_m, pose.y_m)
         if 0 <= r < grids.shape[0] and 0 <= col < grids.shape[1] and not trav[r, col]:
             k = int(round(c.escape_radius_m / grids.config.resolution_m))
-            win = (slice(max(r - k, 0), r + k + 1), slice(max(col - k, 0), col + k + 1))
+            h, w = grids.shape
+            win = (
+                slice(max(r - k, 0), min(r + k + 1, h)),
+                slice(max(col - k, 0), min(col + k + 1, w)),
+            )
             rr, cc = np.mgrid[win]
             near = (rr - r) ** 2 + (cc - col) ** 2 <= k * k
             here = float(clear[r, col])
@@ -101,10 +105,29 @@ class FMMPlanner:
         trav[max(r - 1, 0) : r + 2, max(col - 1, 0) : col + 2] = True
         return trav
 
-    def reach_field(self, grids: OccupancyGrids, pose: Pose2D, relaxed: bool = False) -> np.ndarray:
+    def reach_field(
+        self,
+        grids: OccupancyGrids,
+        pose: Pose2D,
+        relaxed: bool = False,
+        include: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Travel distance (meters) from the robot to every cell over traversible cells (FMM,
-        within the observed area plus a margin); inf where unreachable."""
+        within the observed area plus a margin, widened to cover `include` when given, e.g. a
+        goal outside the map); inf where unreachable."""
         rs, cs = grids.window(self.config.crop_margin_m)
+        if include is not None and include.any():
+            rows, cols = np.nonzero(include)
+            m = int(round(self.config.crop_margin_m / grids.config.resolution_m))
+            h, w = grids.shape
+            rs = slice(
+                max(min(rs.start, int(rows.min()) - m), 0),
+                min(max(rs.stop, int(rows.max()) + m + 1), h),
+            )
+            cs = slice(
+                max(min(cs.start, int(cols.min()) - m), 0),
+                min(max(cs.stop, int(cols.max()) + m + 1), w),
+            )
         trav = self.traversible(grids, pose, relaxed)[rs, cs]
         full = np.full(grids.shape, np.inf)
         r, c = grids.to_cell(pose.x_m, pose.y_m)

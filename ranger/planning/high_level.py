@@ -99,8 +99,9 @@ def approach_mask(grids: OccupancyGrids, points: np.ndarray, approach_m: float) 
     m[rows[ok], cols[ok]] = 1
     if not m.any():
         return m.astype(bool)
-    r0, r1 = max(int(rows[ok].min()) - 40, 0), min(int(rows[ok].max()) + 41, grids.shape[0])
-    c0, c1 = max(int(cols[ok].min()) - 40, 0), min(int(cols[ok].max()) + 41, grids.shape[1])
+    pad = math.ceil(approach_m / grids.config.resolution_m) + 1
+    r0, r1 = max(int(rows[ok].min()) - pad, 0), min(int(rows[ok].max()) + pad + 1, grids.shape[0])
+    c0, c1 = max(int(cols[ok].min()) - pad, 0), min(int(cols[ok].max()) + pad + 1, grids.shape[1])
     sub = 1 - m[r0:r1, c0:c1]
     d = cv2.distanceTransform(sub.astype(np.uint8), cv2.DIST_L2, 5) * grids.config.resolution_m
     out = np.zeros(grids.shape, dtype=bool)

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -48,17 +47,6 @@ class SceneFormatError(ValueError):
         super().__init__(f"{path}: {problem}")
         self.path = str(path)
         self.problem = problem
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _runs(values: np.ndarray) -> list[list[int]]:
@@ -91,7 +79,6 @@ def save_scene(scene: Scene, directory: Path | str, mesh_name: str = "scene.ply"
     ):
         tmp_mesh.unlink(missing_ok=True)
         raise OSError(f"{d / mesh_name}: open3d could not write the mesh")
-    os.replace(tmp_mesh, d / mesh_name)
     doc: dict[str, Any] = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
@@ -130,7 +117,15 @@ def save_scene(scene: Scene, directory: Path | str, mesh_name: str = "scene.ply"
         ],
     }
     out = d / "scene.json"
-    _atomic_write_text(out, json.dumps(doc, indent=1))
+    tmp_json = d / ".scene.json.tmp"
+    try:
+        tmp_json.write_text(json.dumps(doc, indent=1))
+        # both files are complete before either replaces an existing scene
+        os.replace(tmp_mesh, d / mesh_name)
+        os.replace(tmp_json, out)
+    finally:
+        tmp_mesh.unlink(missing_ok=True)
+        tmp_json.unlink(missing_ok=True)
     return out
 
 
@@ -284,12 +279,13 @@ def load_scene(path: Path | str) -> Scene:
         rid = _get(r, "id", int, p, w)
         if rid != i:
             raise SceneFormatError(p, f"{w}.id: rooms must be numbered 0..N-1 in order, got {rid}")
+        type_name = _get(r, "type", str, p, w)
         try:
-            rtype = RoomType(_get(r, "type", str, p, w))
+            rtype = RoomType(type_name)
         except ValueError:
             raise SceneFormatError(
                 p,
-                f"{w}.type: unknown room type {r['type']!r}; known: {', '.join(t.value for t in RoomType)}",
+                f"{w}.type: unknown room type {type_name!r}; known: {', '.join(t.value for t in RoomType)}",
             ) from None
         x0, y0, x1, y1 = _vec(_get(r, "bounds", list, p, w), 4, p, f"{w}.bounds")
         if not (x0 < x1 and y0 < y1):

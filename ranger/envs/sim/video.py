@@ -219,6 +219,7 @@ def write_tour_video(
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=out.suffix)
     os.close(fd)
     fourcc = cv2.VideoWriter.fourcc(*("mp4v" if out.suffix.lower() == ".mp4" else "MJPG"))
+    tmp_json = out.with_name(f".{out.stem}.poses.json.tmp")
     writer = cv2.VideoWriter(tmp, fourcc, fps, (intr.width, intr.height))
     try:
         if not writer.isOpened():
@@ -250,7 +251,6 @@ def write_tour_video(
             ],
         }
         json_path = out.with_suffix(".poses.json")
-        tmp_json = json_path.with_name(f".{json_path.name}.tmp")
         tmp_json.write_text(json.dumps(doc))
         os.replace(tmp, out)
         os.replace(tmp_json, json_path)
@@ -258,3 +258,4 @@ def write_tour_video(
     finally:
         writer.release()
         Path(tmp).unlink(missing_ok=True)
+        tmp_json.unlink(missing_ok=True)
