@@ -17,8 +17,8 @@ Detector noise model (seeded, per visible instance of a grounded category):
 
 Embeddings: texts through MiniLM (text_encoder.py). The embedding of an image region is
 the area-weighted mean of the MiniLM embeddings of the category names visible in it
-(from the instance image), renormalised; for whole views, structure (wall, floor, ceiling)
-is left out. This keeps CLIP's key property for the method -
+(from the instance image), renormalised; for whole views, walls, floor and ceiling count as
+the kind of room they belong to (see SimEmbedder). This keeps CLIP's key property for the method -
 images and texts in one space, views of a bathroom close to "toilet" - without weights.
 """
 
@@ -32,7 +32,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ranger.envs.base import Frame
-from ranger.envs.sim.categories import ALL_CATEGORIES, STRUCTURE_CATEGORIES
+from ranger.envs.sim.categories import ALL_CATEGORIES, STRUCTURE_CATEGORIES, RoomType
 from ranger.envs.sim.env import SimPrivileged
 from ranger.perception.base import Detection, normalize
 from ranger.perception.text_encoder import MiniLMTextEncoder
@@ -241,12 +241,34 @@ class SimMaskSegmenter:
 
 
 class SimEmbedder:
-    """CLIP stand-in: texts by MiniLM, image regions as area-weighted label embeddings."""
+    """CLIP stand-in: texts by MiniLM, image regions as area-weighted label embeddings.
 
-    def __init__(self, privileged: SimPrivileged, text: MiniLMTextEncoder) -> None:
+    Whole views also carry the kind of room their walls and floor belong to (weight
+    room_context_weight per pixel against 1 for object pixels): CLIP tells a tiled bathroom
+    from a bedroom even with no toilet or bed in view, and the simulator's rooms differ in
+    floors and paint in the same way.
+    """
+
+    def __init__(
+        self, privileged: SimPrivileged, text: MiniLMTextEncoder, room_context_weight: float = 0.3
+    ) -> None:
         self._sem = _Semantics(privileged)
         self._text = text
         self._label_emb = text.encode([category_text(c) for c in ALL_CATEGORIES])
+        scene = privileged.world.scene
+        types = list(RoomType)
+        self._room_emb = text.encode([t.value.replace("_", " ") for t in types])
+        # room type of each structure instance (-1: none known)
+        self._inst_room = np.array(
+            [
+                types.index(scene.rooms[o.room_id].type)
+                if o.is_structure and 0 <= o.room_id < len(scene.rooms)
+                else -1
+                for o in scene.objects
+            ],
+            dtype=np.int64,
+        )
+        self._room_w = room_context_weight
 
     @property
     def dim(self) -> int:
@@ -268,9 +290,18 @@ class SimEmbedder:
         left out: they fill most of every view and would make all views alike)."""
         inst, _ = self._sem.instances(frame)
         sub = inst[2::4, 2::4]
-        keep = sub >= 0
-        keep[keep] = ~self._sem.structure[self._sem.instance_category[sub[keep]]]
-        return self._mean(np.where(keep, sub, -1))
+        vals = sub[sub >= 0]
+        if vals.size == 0:
+            return np.zeros(self.dim, dtype=np.float32)
+        cats = self._sem.instance_category[vals]
+        obj = ~self._sem.structure[cats]
+        w = np.bincount(cats[obj], minlength=len(ALL_CATEGORIES)).astype(np.float32)
+        rooms = self._inst_room[vals[~obj]]
+        rw = (
+            np.bincount(rooms[rooms >= 0], minlength=len(self._room_emb)).astype(np.float32)
+            * self._room_w
+        )
+        return normalize(w @ self._label_emb + rw @ self._room_emb).astype(np.float32)
 
     def embed_regions(self, frame: Frame, masks: Sequence[np.ndarray]) -> np.ndarray:
         inst, _ = self._sem.instances(frame)
