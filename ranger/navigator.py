@@ -27,8 +27,8 @@ from ranger.planning.high_level import (
     PlanContext,
     PlannerConfig,
     Target,
-    approach_mask,
     disk_mask,
+    object_target,
 )
 
 
@@ -172,8 +172,6 @@ class Navigator:
         self.trajectory: list[Pose2D] = []
         self.steps = 0
         self._last_action: Action | None = None
-        self._estimate: GeometryEstimate | None = None
-        self._frame: Frame | None = None
         self._goal_text: str | None = None
         self._value: ValueMap | None = None
         self._blocked_in_row = 0
@@ -193,7 +191,7 @@ class Navigator:
         return self.trajectory[-1] if self.trajectory else None
 
     # -- perception + mapping --------------------------------------------------------------
-    def _observe(self) -> tuple[Frame, GeometryEstimate]:
+    def _observe(self) -> None:
         t0 = time.perf_counter()
         frame = self.env.observe()
         self._env_ms = (time.perf_counter() - t0) * 1e3
@@ -215,8 +213,6 @@ class Navigator:
         if geo.is_keyframe or self.config.settings.perceive_every_frame:
             self._perceive(frame, geo)
         self.trajectory.append(pose)
-        self._estimate, self._frame = geo, frame
-        return frame, geo
 
     def _prompt(self) -> list[str]:
         goal = self._goal_text
@@ -238,9 +234,9 @@ class Navigator:
                 ms = m[s // 2 :: s, s // 2 :: s][:h, :w] & (pm.confidence >= CONFIDENCE_THRESHOLD)
                 if ms.sum() < 3:
                     continue
-                pc = pm.points_cam[ms].astype(np.float64)
-                pw = pc @ geo.T_world_cam[:3, :3].T + geo.T_world_cam[:3, 3]
-                obs.append(ObjectObservation(d.label, d.score, pw, f))
+                obs.append(
+                    ObjectObservation(d.label, d.score, pm.world_points(geo.T_world_cam, ms), f)
+                )
         ids = self.objects.update(obs, self.steps)
         self.objects.note_visibility(self._objects_in_view(geo), {i for i in ids if i >= 0})
         if geo.is_keyframe and pm is not None:
@@ -298,10 +294,6 @@ class Navigator:
         return PlanContext(
             self.grids, objs, goal_emb, best, self._value.values(objs), reach, self.steps
         )
-
-    def _in_view(self, pose: Pose2D, xy: tuple[float, float]) -> bool:
-        hfov = 2 * math.atan(self.intrinsics.width / (2 * self.intrinsics.fx))
-        return turn_toward(pose, xy[0], xy[1], hfov / 2 - math.radians(8)) is None
 
     # -- the loop ----------------------------------------------------------------------------
 
@@ -509,16 +501,7 @@ class Navigator:
             o = self.objects.get(fixed)
             if o is None:
                 return None
-            c = o.center
-            return Target(
-                Mode.NAVIGATE,
-                f"object:{o.id}",
-                approach_mask(self.grids, o.points, self.config.planner.approach_m),
-                (float(c[0]), float(c[1])),
-                o.id,
-                o.confidence,
-                f"{o.label} #{o.id}",
-            )
+            return object_target(self.grids, o, Mode.NAVIGATE, self.config.planner.approach_m)
         return None
 
     def mapped_objects(self) -> Sequence[ObjectSummary]:

@@ -27,13 +27,16 @@ class PointMap:
     confidence: np.ndarray
     stride: int
 
+    def world_points(self, T_world_cam: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """(N, 3) world points of the pixels selected by a boolean (h, w) mask."""
+        p = self.points_cam[mask].astype(np.float64)
+        return p @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+
     def confident_world_points(
         self, T_world_cam: np.ndarray, threshold: float = CONFIDENCE_THRESHOLD
     ) -> np.ndarray:
         """(N, 3) world points whose confidence reaches the threshold."""
-        ok = self.confidence >= threshold
-        p = self.points_cam[ok].astype(np.float64)
-        return p @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+        return self.world_points(T_world_cam, self.confidence >= threshold)
 
 
 @dataclass(frozen=True, eq=False)

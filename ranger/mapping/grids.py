@@ -135,11 +135,6 @@ class OccupancyGrids:
         self._clearance = (self.version, out)
         return out
 
-    def traversible(self, radius_m: float) -> np.ndarray:
-        """Cells where the robot's centre may go: more than radius_m from any obstacle.
-        Unexplored cells count as traversible (optimistic planning)."""
-        return self.clearance_m() > radius_m
-
     # -- updates -------------------------------------------------------------------------
     def integrate(self, geo: GeometryEstimate) -> None:
         """Add a frame's confident points: band points are obstacle hits, every point is

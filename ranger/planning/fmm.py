@@ -65,6 +65,28 @@ def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def descend(field: np.ndarray, start: tuple[int, int]) -> list[tuple[int, int]]:
+    """Cells from start down a distance field (8-neighbour steepest descent) to a zero cell,
+    or to a cell with no lower neighbour."""
+    path = [start]
+    r, c = start
+    h, w = field.shape
+    for _ in range(h * w):
+        if field[r, c] == 0.0:
+            break
+        best, nxt = field[r, c], None
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                rr, cc = r + dr, c + dc
+                if (dr or dc) and 0 <= rr < h and 0 <= cc < w and field[rr, cc] < best:
+                    best, nxt = field[rr, cc], (rr, cc)
+        if nxt is None:
+            break
+        r, c = nxt
+        path.append(nxt)
+    return path
+
+
 def turn_toward(pose: Pose2D, x_m: float, y_m: float, tolerance_rad: float) -> Action | None:
     """The turn that faces (x, y), or None when already within tolerance."""
     err = wrap_angle(math.atan2(y_m - pose.y_m, x_m - pose.x_m) - pose.yaw_rad)
@@ -167,23 +189,7 @@ class FMMPlanner:
         dist = float(reach[gr, gc])
         if dist <= self.config.reached_m:
             return LocalPlan(None, dist, True, None)
-        path = [(gr, gc)]
-        pr, pc = gr, gc
-        h, w = grids.shape
-        for _ in range(h * w):
-            cur = reach[pr, pc]
-            if cur == 0.0:
-                break
-            nxt, best_v = None, cur
-            for dr in (-1, 0, 1):
-                for dc in (-1, 0, 1):
-                    rr, cc = pr + dr, pc + dc
-                    if (dr or dc) and 0 <= rr < h and 0 <= cc < w and reach[rr, cc] < best_v:
-                        nxt, best_v = (rr, cc), reach[rr, cc]
-            if nxt is None:
-                break
-            pr, pc = nxt
-            path.append(nxt)
+        path = descend(reach, (gr, gc))
         sub = path[0]
         for cell in reversed(path):
             if reach[cell] >= self.config.subgoal_m:

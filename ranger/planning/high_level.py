@@ -109,6 +109,20 @@ def approach_mask(grids: OccupancyGrids, points: np.ndarray, approach_m: float) 
     return out
 
 
+def object_target(grids: OccupancyGrids, o: MappedObject, mode: Mode, approach_m: float) -> Target:
+    """Approach an object: the cells within approach_m of its points, facing its centre."""
+    c = o.center
+    return Target(
+        mode,
+        f"object:{o.id}",
+        approach_mask(grids, o.points, approach_m),
+        (float(c[0]), float(c[1])),
+        o.id,
+        float(o.confidence),
+        f"{o.label} #{o.id}",
+    )
+
+
 def disk_mask(grids: OccupancyGrids, xy: tuple[float, float], radius_m: float) -> np.ndarray:
     m = np.zeros(grids.shape, dtype=np.uint8)
     r, c = grids.to_cell(*xy)
@@ -153,20 +167,11 @@ class HierarchicalPlanner:
             self._current = None
 
     def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
-        mask = approach_mask(ctx.grids, o.points, self.config.approach_m)
-        d = ctx.reach[mask]
+        t = object_target(ctx.grids, o, mode, self.config.approach_m)
+        d = ctx.reach[t.goal_mask]
         if d.size == 0 or not np.isfinite(d).any():
             return None
-        c = o.center
-        return Target(
-            mode,
-            f"object:{o.id}",
-            mask,
-            (float(c[0]), float(c[1])),
-            o.id,
-            float(o.confidence),
-            f"{o.label} #{o.id}",
-        )
+        return t
 
     def select(self, ctx: PlanContext) -> Target | None:
         """The waypoint for this step, or None when nothing reachable is left."""

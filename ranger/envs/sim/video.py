@@ -21,6 +21,7 @@ import numpy as np
 from ranger.camera import T_world_cam_from_agent
 from ranger.envs.sim.env import SimWorld
 from ranger.envs.sim.navgrid import NavGrid
+from ranger.planning.fmm import descend
 
 VIDEO_POSES_FORMAT = "ranger-video-poses"
 
@@ -53,26 +54,6 @@ class TourPose:
         return T_world_cam_from_agent(
             self.x_m, self.y_m, self.yaw_rad, self.pitch_rad, self.height_m
         )
-
-
-def _descend(grid: NavGrid, field: np.ndarray, start: tuple[int, int]) -> list[tuple[int, int]]:
-    path = [start]
-    r, c = start
-    h, w = field.shape
-    for _ in range(h * w):
-        if field[r, c] == 0.0:
-            break
-        best, nxt = field[r, c], None
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                rr, cc = r + dr, c + dc
-                if (dr or dc) and 0 <= rr < h and 0 <= cc < w and field[rr, cc] < best:
-                    best, nxt = field[rr, cc], (rr, cc)
-        if nxt is None:
-            break
-        r, c = nxt
-        path.append(nxt)
-    return path
 
 
 def _line_free(grid: NavGrid, a: np.ndarray, b: np.ndarray) -> bool:
@@ -170,7 +151,7 @@ def plan_tour(world: SimWorld, config: TourConfig = TourConfig()) -> list[TourPo
         todo.remove(nxt)
         if not math.isfinite(fields[nxt][cur]):
             continue
-        waypoints = _smooth(grid, _descend(grid, fields[nxt], cur))
+        waypoints = _smooth(grid, descend(fields[nxt], cur))
         for wp in waypoints[1:]:
             d = math.hypot(wp[0] - x, wp[1] - y)
             if d < 1e-6:
