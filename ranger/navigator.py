@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import threading
 import time
@@ -57,9 +58,11 @@ class NavigatorSettings:
 
 @dataclass(frozen=True)
 class StepEvent:
-    """Emitted after every action: what the navigator did and why."""
+    """Emitted after every action: what the navigator did and why. step counts every
+    action since reset(); step_in_call those of the running find / go_to."""
 
     step: int
+    step_in_call: int
     mode: str
     action: Action
     pose: Pose2D
@@ -109,6 +112,36 @@ class NavResult:
 
 
 @dataclass(frozen=True)
+class PlanPreview:
+    """A dry run: the mode and target the planner would pick now, its position (meters) and
+    the travel distance on the current map (None when unreachable)."""
+
+    mode: str
+    target: str
+    target_xy: tuple[float, float] | None
+    distance_m: float | None
+    reachable: bool
+
+
+#: longest free-text query accepted (characters)
+MAX_QUERY_CHARS = 500
+
+
+def _check_query(query: str) -> str:
+    q = query.strip()
+    if not q:
+        raise ValueError("query must not be empty")
+    if len(q) > MAX_QUERY_CHARS:
+        raise ValueError(f"query is {len(q)} characters; at most {MAX_QUERY_CHARS} are accepted")
+    return q
+
+
+def _check_steps(max_steps: int) -> None:
+    if max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+
+
+@dataclass(frozen=True)
 class NavigatorConfig:
     """Everything the loop needs except the swappable parts."""
 
@@ -153,6 +186,8 @@ class Navigator:
         self.planner = HierarchicalPlanner(self.config.planner)
         self._listeners: list[Callable[[StepEvent], None]] = []
         self._cancel = threading.Event()
+        #: held while a step changes the maps; readers on other threads take it too
+        self.lock = threading.RLock()
         self._rng = np.random.default_rng(self.config.settings.seed)
         self._vocab_emb = (
             embedder.embed_texts([v.replace("_", " ") for v in self.config.settings.vocabulary])
@@ -170,7 +205,9 @@ class Navigator:
         self.memory = KeyframeMemory(self.config.memory)
         self.planner.reset()
         self.trajectory: list[Pose2D] = []
+        self.last_frame: Frame | None = None
         self.steps = 0
+        self._call_start = 0
         self._last_action: Action | None = None
         self._goal_text: str | None = None
         self._value: ValueMap | None = None
@@ -195,6 +232,11 @@ class Navigator:
         t0 = time.perf_counter()
         frame = self.env.observe()
         self._env_ms = (time.perf_counter() - t0) * 1e3
+        with self.lock:
+            self._integrate(frame)
+
+    def _integrate(self, frame: Frame) -> None:
+        self.last_frame = frame
         geo = self.geometry.track(frame, self._last_action)
         if self.grids is None:
             self.grids = OccupancyGrids(
@@ -259,7 +301,10 @@ class Navigator:
                 self._value.add_keyframes([kf])
 
     def _objects_in_view(self, geo: GeometryEstimate) -> set[int]:
-        """Objects whose centre projects into the image, in front, within 4 m, unoccluded."""
+        """Objects whose centre projects into the image, in front, within 4 m, unoccluded.
+
+        The object's own near surface is up to its half-size in front of its centre, so only
+        something nearer than that (plus a margin) counts as hiding it."""
         pm = geo.point_map
         if pm is None:
             return set()
@@ -280,51 +325,105 @@ class Navigator:
             ):
                 continue
             r, c = min(int(v / s), h - 1), min(int(u / s), w - 1)
-            if pm.confidence[r, c] >= CONFIDENCE_THRESHOLD and pm.points_cam[r, c, 2] + 0.3 < pc[2]:
+            lo, hi = o.bbox
+            half_size = 0.5 * float(np.linalg.norm(hi - lo))
+            if (
+                pm.confidence[r, c] >= CONFIDENCE_THRESHOLD
+                and pm.points_cam[r, c, 2] + 0.3 + half_size < pc[2]
+            ):
                 continue  # something nearer hides it
             out.add(o.id)
         return out
 
     # -- planning ----------------------------------------------------------------------------
-    def _context(self, pose: Pose2D, goal_emb: np.ndarray, reach: np.ndarray) -> PlanContext:
-        assert self.grids is not None and self._value is not None
+    def _context(
+        self,
+        pose: Pose2D,
+        goal_emb: np.ndarray,
+        reach: np.ndarray,
+        value: ValueMap | None = None,
+    ) -> PlanContext:
+        value = value or self._value
+        assert self.grids is not None and value is not None
         objs = list(self.objects)
         # the best the goal can match anything the detector is prompted with (1.0 for a vocabulary word)
         best = float((self._vocab_emb @ goal_emb).max()) if len(self._vocab_emb) else 1.0
-        return PlanContext(
-            self.grids, objs, goal_emb, best, self._value.values(objs), reach, self.steps
-        )
+        return PlanContext(self.grids, objs, goal_emb, best, value.values(objs), reach, self.steps)
+
+    def value_map(self, query: str) -> np.ndarray | None:
+        """(H, W) value map of a free-text goal over the current memory (NaN where unseen);
+        None before the first frame. Read-only: the running goal's map is untouched."""
+        with self.lock:
+            if self.grids is None:
+                return None
+            vm = ValueMap(self.grids, self.embedder.embed_texts([query])[0])
+            vm.add_keyframes(self.memory)
+            return vm.values(list(self.objects))
+
+    def preview(
+        self, query: str | None = None, target: int | str | tuple[float, float] | None = None
+    ) -> PlanPreview:
+        """What find(query) or go_to(target) would head for now, without moving (a dry run).
+
+        The planner's memory (current target, blacklist) is left as it was. Observes once
+        if nothing has been seen yet (looking does not move the robot)."""
+        if (query is None) == (target is None):
+            raise ValueError("give exactly one of query or target")
+        if self.grids is None:
+            self._observe()
+        with self.lock:
+            assert self.grids is not None
+            pose = self.trajectory[-1]
+            if query is not None:
+                emb = self.embedder.embed_texts([_check_query(query)])[0]
+                vm = ValueMap(self.grids, emb)
+                vm.add_keyframes(self.memory)
+                reach = self.local.reach_field(self.grids, pose)
+                planner = copy.deepcopy(self.planner)
+                tgt = planner.select(self._context(pose, emb, reach, vm))
+            else:
+                assert target is not None
+                tgt = self._fixed_target(self.resolve_target(target))
+                include = tgt.goal_mask if tgt is not None else None
+                reach = self.local.reach_field(self.grids, pose, include=include)
+            if tgt is None:
+                return PlanPreview("none", "nothing to head for", None, None, tgt is not None)
+            d = reach[tgt.goal_mask]
+            dist = float(d.min()) if d.size and np.isfinite(d).any() else None
+            return PlanPreview(tgt.mode.value, tgt.description, tgt.xy, dist, dist is not None)
 
     # -- the loop ----------------------------------------------------------------------------
 
     def find(self, query: str, max_steps: int = 500) -> NavResult:
         """Explore and approach until an object matching the free-text query is reached."""
-        query = query.strip()
-        if not query:
-            raise ValueError("query must not be empty")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        query = _check_query(query)
+        _check_steps(max_steps)
         self._goal_text = query
         goal_emb = self.embedder.embed_texts([query])[0]
         return self._run(goal_emb, None, max_steps)
 
     def go_to(self, target: int | str | tuple[float, float], max_steps: int = 500) -> NavResult:
         """Go to a mapped object id, the best mapped object with a label, or a map point (x, y) m."""
+        _check_steps(max_steps)
         if self.grids is None:
             self._observe()
+        with self.lock:
+            fixed = self.resolve_target(target)
+        return self._run(None, fixed, max_steps)
+
+    def resolve_target(self, target: int | str | tuple[float, float]) -> int | tuple[float, float]:
+        """An object id or a point from what go_to accepts; ValueError when nothing matches."""
         if isinstance(target, tuple):
-            return self._run(None, target, max_steps)
+            return target
         if isinstance(target, int):
-            o = self.objects.get(target)
-            if o is None:
+            if self.objects.get(target) is None:
                 raise ValueError(f"no mapped object with id {target}")
-        else:
-            emb = self.embedder.embed_texts([target])[0]
-            objs = sorted(self.objects, key=lambda x: -float(x.feature @ emb))
-            if not objs or float(objs[0].feature @ emb) < 0.5:
-                raise ValueError(f"no mapped object matches {target!r}")
-            o = objs[0]
-        return self._run(None, o.id, max_steps)
+            return target
+        emb = self.embedder.embed_texts([_check_query(target)])[0]
+        objs = sorted(self.objects, key=lambda x: -float(x.feature @ emb))
+        if not objs or float(objs[0].feature @ emb) < 0.5:
+            raise ValueError(f"no mapped object matches {target!r}")
+        return objs[0].id
 
     def _run(
         self, goal_emb: np.ndarray | None, fixed: int | tuple[float, float] | None, max_steps: int
@@ -338,7 +437,7 @@ class Navigator:
             self._value.add_keyframes(self.memory)
         path = 0.0
         times: list[float] = []
-        start = self.steps
+        start = self._call_start = self.steps
         chosen: MappedObject | None = None
         reason = StopReason.STEP_LIMIT
         while self.steps - start < max_steps:
@@ -347,7 +446,8 @@ class Navigator:
                 break
             t0 = time.perf_counter()
             pose = self.trajectory[-1]
-            action, target, mode = self._decide(pose, goal_emb, fixed)
+            with self.lock:
+                action, target, mode = self._decide(pose, goal_emb, fixed)
             if action is None:
                 reason = StopReason.NOT_FOUND if goal_emb is not None else StopReason.UNREACHABLE
                 break
@@ -383,6 +483,7 @@ class Navigator:
     ) -> None:
         ev = StepEvent(
             self.steps,
+            self.steps - self._call_start,
             mode,
             action,
             pose,

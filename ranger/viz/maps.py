@@ -14,7 +14,8 @@ from ranger.planning.fmm import Pose2D
 MAX_SIDE_PX = 512
 
 
-def _crop(grids: OccupancyGrids, margin: int = 20) -> tuple[slice, slice]:
+def crop_window(grids: OccupancyGrids, margin: int = 20) -> tuple[slice, slice]:
+    """Row / column slices of the grid that the map images show (the observed area + margin)."""
     rows, cols = np.nonzero(grids.explored | grids.obstacle)
     if len(rows) == 0:
         h, w = grids.shape
@@ -75,7 +76,7 @@ def render_nav_map(
 ) -> np.ndarray:
     """RGB: unexplored grey, explored free white, obstacles black, frontiers green,
     trajectory blue, objects magenta boxes, goal red cross; +y up, <= 512 px a side."""
-    win = _crop(grids)
+    win = crop_window(grids)
     h = win[0].stop - win[0].start
     w = win[1].stop - win[1].start
     img = np.full((h, w, 3), 170, np.uint8)
@@ -97,7 +98,7 @@ def render_value_map(
 ) -> np.ndarray:
     """RGB value map (inferno colour map over [min, max] of the observed values, unobserved
     grey, obstacles dark), with the robot, objects and goal drawn on it."""
-    win = _crop(grids)
+    win = crop_window(grids)
     v = values[win]
     seen = np.isfinite(v)
     img = np.full((*v.shape, 3), 170, np.uint8)
@@ -109,3 +110,34 @@ def render_value_map(
         img[seen] = cm[seen]
     img[grids.obstacle[win]] = (20, 20, 20)
     return _finish(img, grids, win, trajectory, objects, goal_xy)
+
+
+def crop_bounds_m(grids: OccupancyGrids) -> tuple[float, float, float, float]:
+    """World extent (x_min, x_max, y_min, y_max) in meters of what the map images show; the
+    image's left edge is x_min, its top edge y_max (+y up)."""
+    rs, cs = crop_window(grids)
+    r = grids.config.resolution_m
+    ox, oy = grids.origin_xy
+    return ox + cs.start * r, ox + cs.stop * r, oy + rs.start * r, oy + rs.stop * r
+
+
+def encode_png(rgb: np.ndarray) -> bytes:
+    """PNG bytes of an RGB image."""
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def encode_jpeg(rgb: np.ndarray, max_side_px: int = 320, quality: int = 80) -> bytes:
+    """JPEG bytes of an RGB image downscaled to at most max_side_px a side."""
+    scale = min(1.0, max_side_px / max(rgb.shape[:2]))
+    if scale < 1.0:
+        size = (max(1, int(rgb.shape[1] * scale)), max(1, int(rgb.shape[0] * scale)))
+        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+    ok, buf = cv2.imencode(
+        ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
+    if not ok:
+        raise RuntimeError("JPEG encoding failed")
+    return buf.tobytes()
