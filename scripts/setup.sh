@@ -22,6 +22,23 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 VPY="$VENV/bin/python"
 
+# Node >= 22.19 and the MCP Inspector CLI for the protocol tests (the machine's Node is 20)
+NODE_PINS="node@22.23.3 @modelcontextprotocol/inspector@2.12.0"
+node_stamp="$ROOT/.node/.stamp"
+if [ ! -f "$node_stamp" ] || [ "$(cat "$node_stamp")" != "$NODE_PINS" ]; then
+  if ! command -v npm >/dev/null 2>&1; then
+    echo "[setup] installing npm (for the MCP Inspector)" >&2
+    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    $SUDO apt-get update -qq >&2
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq npm >&2
+  fi
+  echo "[setup] installing $NODE_PINS into .node/" >&2
+  mkdir -p "$ROOT/.node"
+  # shellcheck disable=SC2086
+  npm install --prefix "$ROOT/.node" --no-audit --no-fund --silent $NODE_PINS >&2
+  echo "$NODE_PINS" > "$node_stamp"
+fi
+
 stamp="$VENV/.ranger-setup-stamp"
 want="$(sha256sum pyproject.toml scripts/setup.sh | sha256sum | cut -c1-16)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then

@@ -1,0 +1,361 @@
+"""One robot, many callers: the navigator behind the tool server, with its safety bounds.
+
+A `RobotSession` lets one motion call (find / go_to) run at a time while read-only queries
+(objects, value map, status, camera view) keep answering from other threads. Every input is
+checked before anything moves: a rejected call leaves the robot and the maps as they were.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+
+from ranger.navigator import (
+    MAX_QUERY_CHARS,
+    Navigator,
+    NavResult,
+    PlanPreview,
+    StepEvent,
+)
+from ranger.viz.maps import crop_bounds_m, encode_jpeg, encode_png, render_value_map
+
+Target = int | str | tuple[float, float]
+
+
+class SessionError(ValueError):
+    """A request that cannot be carried out as asked (nothing was changed)."""
+
+
+class BusyError(SessionError):
+    """A motion call is already running."""
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Bounds a user sets on what callers may make the robot do.
+
+    max_steps_per_call: most actions one motion call may take; max_motion_calls: most motion
+    calls over the session's life (None: unbounded); dry_run: motion calls only plan."""
+
+    max_steps_per_call: int = 500
+    max_motion_calls: int | None = None
+    dry_run: bool = False
+
+    def __post_init__(self) -> None:
+        if self.max_steps_per_call < 1:
+            raise ValueError(f"max_steps_per_call must be >= 1, got {self.max_steps_per_call}")
+        if self.max_motion_calls is not None and self.max_motion_calls < 0:
+            raise ValueError(f"max_motion_calls must be >= 0, got {self.max_motion_calls}")
+
+
+@dataclass(frozen=True)
+class ObjectReport:
+    """A mapped object as callers see it: meters in the map frame, similarity to a query."""
+
+    id: int
+    label: str
+    confidence: float
+    position_m: tuple[float, float, float]
+    size_m: tuple[float, float, float]
+    observations: int
+    distance_m: float | None
+    similarity: float | None
+
+
+@dataclass(frozen=True)
+class ValueMapReport:
+    """A value map image (PNG, <= 512 px a side) and what is needed to read it.
+
+    bounds_m: (x_min, x_max, y_min, y_max) shown by the image (+y up); top_cells: the best
+    cells as (x_m, y_m, value), highest first."""
+
+    png: bytes
+    width_px: int
+    height_px: int
+    resolution_m: float
+    grid_origin_m: tuple[float, float]
+    bounds_m: tuple[float, float, float, float]
+    robot_pose: tuple[float, float, float] | None
+    top_cells: tuple[tuple[float, float, float], ...]
+    observed_cells: int
+
+
+@dataclass(frozen=True)
+class StatusReport:
+    """Where the robot is (x_m, y_m, yaw_rad), what it has mapped and what is running."""
+
+    pose: tuple[float, float, float] | None
+    steps_total: int
+    mapped_area_m2: float
+    objects: int
+    keyframes: int
+    running: str | None
+    motion_calls: int
+    limits: SafetyLimits
+
+
+class RobotSession:
+    """The navigator of one robot shared by concurrent callers."""
+
+    def __init__(self, navigator: Navigator, limits: SafetyLimits | None = None) -> None:
+        self.navigator = navigator
+        self.limits = limits or SafetyLimits()
+        self._motion = threading.Lock()
+        self._running: str | None = None
+        self._calls = 0
+        self._listener: Callable[[StepEvent], None] | None = None
+        navigator.subscribe(self._forward)
+
+    def _forward(self, event: StepEvent) -> None:
+        listener = self._listener
+        if listener is not None:
+            listener(event)
+
+    # -- motion ------------------------------------------------------------------------------
+    @contextmanager
+    def _motion_call(
+        self, name: str, on_event: Callable[[StepEvent], None] | None
+    ) -> Iterator[None]:
+        if not self._motion.acquire(blocking=False):
+            raise BusyError(
+                f"{self._running} is still running; wait for it or call stop first "
+                "(one motion call at a time)"
+            )
+        try:
+            self._running = name
+            self._listener = on_event
+            yield
+        finally:
+            self._listener = None
+            self._running = None
+            self._motion.release()
+
+    def _check_steps(self, max_steps: int | None) -> int:
+        lim = self.limits.max_steps_per_call
+        if max_steps is None:
+            return lim
+        if max_steps < 1:
+            raise SessionError(f"max_steps must be at least 1, got {max_steps}")
+        if max_steps > lim:
+            raise SessionError(f"max_steps {max_steps} is over this server's limit of {lim}")
+        return max_steps
+
+    def _count_call(self) -> None:
+        cap = self.limits.max_motion_calls
+        if cap is not None and self._calls >= cap:
+            raise SessionError(f"this server allows {cap} motion calls and all were used")
+        self._calls += 1
+
+    def find(
+        self,
+        query: str,
+        max_steps: int | None = None,
+        on_event: Callable[[StepEvent], None] | None = None,
+    ) -> NavResult | PlanPreview:
+        """Explore and approach until the query is found (a PlanPreview in dry-run mode)."""
+        query = check_query(query)
+        steps = self._check_steps(max_steps)
+        with self._motion_call(f"find_object({query!r})", on_event):
+            if self.limits.dry_run:
+                return self.navigator.preview(query=query)
+            self._count_call()
+            return self.navigator.find(query, steps)
+
+    def go_to(
+        self,
+        target: Target,
+        max_steps: int | None = None,
+        on_event: Callable[[StepEvent], None] | None = None,
+    ) -> NavResult | PlanPreview:
+        """Go to an object id, a label or a map point (a PlanPreview in dry-run mode)."""
+        steps = self._check_steps(max_steps)
+        if isinstance(target, str):
+            target = check_query(target)
+        with self._motion_call(f"navigate_to({target!r})", on_event):
+            self._check_target(target)
+            if self.limits.dry_run:
+                return self.navigator.preview(target=target)
+            self._count_call()
+            try:
+                return self.navigator.go_to(target, steps)
+            except ValueError as err:
+                raise SessionError(str(err)) from None
+
+    def _check_target(self, target: Target) -> None:
+        nav = self.navigator
+        with nav.lock:
+            if isinstance(target, tuple):
+                self._check_point(*target)
+            elif isinstance(target, int):
+                if nav.objects.get(target) is None:
+                    known = sorted(o.id for o in nav.objects)
+                    raise SessionError(
+                        f"no mapped object has id {target}"
+                        + (f" (known ids: {known[:20]})" if known else " (nothing is mapped yet)")
+                    )
+            else:
+                try:
+                    nav.resolve_target(target)
+                except ValueError as err:
+                    raise SessionError(f"{err}; call list_objects to see what is mapped") from None
+
+    def _check_point(self, x_m: float, y_m: float) -> None:
+        g = self.navigator.grids
+        if not (math.isfinite(x_m) and math.isfinite(y_m)):
+            raise SessionError(f"the point ({x_m}, {y_m}) is not a finite position")
+        if g is None:
+            raise SessionError("nothing is mapped yet; call find_object or get_status first")
+        x0, x1, y0, y1 = crop_bounds_m(g)
+        if not (x0 <= x_m <= x1 and y0 <= y_m <= y1):
+            raise SessionError(
+                f"the point ({x_m:.2f}, {y_m:.2f}) m is outside the mapped area "
+                f"(x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f})"
+            )
+        r, c = g.to_cell(x_m, y_m)
+        radius = self.navigator.config.local.radius_m
+        if g.obstacle[r, c] or g.clearance_m()[r, c] < radius:
+            raise SessionError(
+                f"the point ({x_m:.2f}, {y_m:.2f}) m is inside or against a wall or obstacle "
+                f"(the robot needs {radius:.2f} m clearance)"
+            )
+
+    def stop(self) -> str | None:
+        """Stop the running motion call after its current step; returns its name, if any."""
+        running = self._running
+        if running is not None:
+            self.navigator.cancel()
+        return running
+
+    # -- read-only ---------------------------------------------------------------------------
+    def objects(
+        self, query: str | None = None, min_confidence: float = 0.0, limit: int = 20
+    ) -> list[ObjectReport]:
+        """Mapped objects, by similarity to the query when given, else by confidence."""
+        if not 0.0 <= min_confidence <= 1.0:
+            raise SessionError(f"min_confidence must be within 0..1, got {min_confidence}")
+        if limit < 1:
+            raise SessionError(f"limit must be at least 1, got {limit}")
+        nav = self.navigator
+        emb = nav.embedder.embed_texts([check_query(query)])[0] if query is not None else None
+        with nav.lock:
+            pose = nav.pose
+            out = []
+            for o in nav.objects:
+                if o.confidence < min_confidence:
+                    continue
+                lo, hi = o.bbox
+                c = o.center
+                dist = None
+                if pose is not None:
+                    dist = float(
+                        np.min(np.hypot(o.points[:, 0] - pose.x_m, o.points[:, 1] - pose.y_m))
+                    )
+                out.append(
+                    ObjectReport(
+                        o.id,
+                        o.label,
+                        round(float(o.confidence), 4),
+                        _r3(c),
+                        _r3(hi - lo),
+                        o.n_detections,
+                        None if dist is None else round(dist, 3),
+                        None if emb is None else round(float(o.feature @ emb), 4),
+                    )
+                )
+        if emb is not None:
+            out.sort(key=lambda r: (-(r.similarity or 0.0), -r.confidence))
+        else:
+            out.sort(key=lambda r: (-r.confidence, r.id))
+        return out[:limit]
+
+    def value_map(self, query: str, top_k: int = 5) -> ValueMapReport:
+        """The value map of a free-text goal over what is mapped now (nothing moves)."""
+        nav = self.navigator
+        query = check_query(query)
+        with nav.lock:
+            values = nav.value_map(query)
+            g = nav.grids
+            if values is None or g is None:
+                raise SessionError("nothing is mapped yet; there is no value map to show")
+            img = render_value_map(g, values, nav.trajectory, list(nav.objects))
+            bounds = crop_bounds_m(g)
+            pose = nav.pose
+        finite = np.isfinite(values)
+        top: list[tuple[float, float, float]] = []
+        if finite.any():
+            flat = np.where(finite, values, -np.inf).ravel()
+            k = min(top_k, int(finite.sum()))
+            idx = np.argpartition(-flat, k - 1)[:k]
+            idx = idx[np.argsort(-flat[idx])]
+            rows, cols = np.unravel_index(idx, values.shape)
+            xy = g.cells_to_world(np.stack([rows, cols], 1))
+            top = [
+                (round(float(x), 3), round(float(y), 3), round(float(flat[i]), 4))
+                for (x, y), i in zip(xy, idx, strict=True)
+            ]
+        return ValueMapReport(
+            encode_png(img),
+            int(img.shape[1]),
+            int(img.shape[0]),
+            g.config.resolution_m,
+            (float(g.origin_xy[0]), float(g.origin_xy[1])),
+            tuple(round(float(b), 3) for b in bounds),  # type: ignore[arg-type]
+            None if pose is None else _pose(pose.x_m, pose.y_m, pose.yaw_rad),
+            tuple(top),
+            int(finite.sum()),
+        )
+
+    def observation(self, max_side_px: int = 320) -> tuple[bytes, int, int]:
+        """The latest camera frame as a JPEG (the robot's view at its last step), with its
+        width and height in pixels."""
+        if not 16 <= max_side_px <= 1024:
+            raise SessionError(f"max_side_px must be within 16..1024, got {max_side_px}")
+        frame = self.navigator.last_frame
+        if frame is None:
+            if self._running is not None:
+                raise SessionError("no frame yet; the running call has not observed")
+            # no motion is running: looking does not move the robot
+            with self._motion_call("get_observation", None):
+                frame = self.navigator.env.observe()
+        jpeg = encode_jpeg(frame.rgb, max_side_px)
+        scale = min(1.0, max_side_px / max(frame.height, frame.width))
+        return jpeg, max(1, int(frame.width * scale)), max(1, int(frame.height * scale))
+
+    def status(self) -> StatusReport:
+        nav = self.navigator
+        with nav.lock:
+            pose = nav.pose
+            area = nav.grids.explored_area_m2() if nav.grids is not None else 0.0
+            return StatusReport(
+                None if pose is None else _pose(pose.x_m, pose.y_m, pose.yaw_rad),
+                nav.steps,
+                round(area, 2),
+                len(nav.objects),
+                len(nav.memory),
+                self._running,
+                self._calls,
+                self.limits,
+            )
+
+
+def check_query(query: str) -> str:
+    """The stripped query, or SessionError when it is empty or too long."""
+    q = query.strip()
+    if not q:
+        raise SessionError("the query is empty; say what to look for, e.g. 'the toilet'")
+    if len(q) > MAX_QUERY_CHARS:
+        raise SessionError(f"the query is {len(q)} characters long; at most {MAX_QUERY_CHARS}")
+    return q
+
+
+def _r3(v: np.ndarray) -> tuple[float, float, float]:
+    return (round(float(v[0]), 3), round(float(v[1]), 3), round(float(v[2]), 3))
+
+
+def _pose(x: float, y: float, yaw: float) -> tuple[float, float, float]:
+    return (round(x, 3), round(y, 3), round(yaw, 4))

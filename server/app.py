@@ -1,0 +1,83 @@
+"""The MCP server: a typed lifespan that builds the robot session, the tools and prompts."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from typing import Any
+
+from mcp.server.mcpserver import MCPServer
+
+import prompts
+import tools
+from ranger.session import RobotSession, SafetyLimits
+from server.settings import ServerSettings
+from tools._common import AppState
+
+log = logging.getLogger("ranger.server")
+
+INSTRUCTIONS = """RANGER drives a robot that finds objects from its camera alone.
+Call list_objects first to see what is already mapped (read-only), then find_object to
+explore for something new or navigate_to to go to a mapped object or point. Motion calls run
+one at a time, report progress and can be cancelled (or call stop). get_value_map shows where
+a query is likely to be; get_observation shows the camera view."""
+
+
+def build_session(settings: ServerSettings) -> RobotSession:
+    """The built-in simulator and a navigator from the settings' preset."""
+    from ranger.envs.sim.config import CameraConfig, SceneConfig, SimConfig
+    from ranger.envs.sim.env import SimEnv, SimWorld
+    from ranger.envs.sim.generator import generate_scene
+    from ranger.envs.sim.scene_io import load_scene
+    from ranger.perception.text_encoder import MiniLMTextEncoder
+    from ranger.presets import build_sim_navigator, get_preset
+
+    preset = get_preset(settings.preset)
+    scene = (
+        load_scene(settings.scene_file)
+        if settings.scene_file is not None
+        else generate_scene(SceneConfig(seed=settings.scene_seed, num_rooms=settings.rooms))
+    )
+    world = SimWorld(scene, SimConfig(camera=CameraConfig(settings.width, settings.height)))
+    env = SimEnv(world, seed=settings.start_seed)
+    env.reset()
+    nav = build_sim_navigator(preset, env, MiniLMTextEncoder(), seed=settings.start_seed)
+    limits = SafetyLimits(settings.max_steps, settings.max_motion_calls, settings.dry_run)
+    log.info(
+        "robot ready: scene %s (%d rooms), preset %s, limits %s",
+        scene.name,
+        len(scene.rooms),
+        preset.name,
+        limits,
+    )
+    return RobotSession(nav, limits)
+
+
+def build_server(
+    settings: ServerSettings,
+    session_factory: Callable[[ServerSettings], RobotSession] = build_session,
+) -> MCPServer[AppState]:
+    """The server; its lifespan builds the session on start and stops the robot on exit."""
+
+    @asynccontextmanager
+    async def lifespan(_: MCPServer[Any]) -> AsyncIterator[AppState]:
+        import anyio
+
+        session = await anyio.to_thread.run_sync(session_factory, settings)
+        try:
+            yield AppState(session)
+        finally:
+            if session.stop() is not None:
+                log.info("server shutting down: robot stopped")
+
+    server: MCPServer[AppState] = MCPServer(
+        "ranger",
+        title="RANGER object navigation",
+        instructions=INSTRUCTIONS,
+        version="0.1.0",
+        lifespan=lifespan,
+    )
+    tools.register_all(server)
+    prompts.register_all(server)
+    return server

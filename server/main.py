@@ -1,0 +1,108 @@
+"""`ranger-mcp` / `ranger serve`: run the MCP server over stdio (default) or streamable HTTP."""
+
+from __future__ import annotations
+
+import logging
+import sys
+import warnings
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from server.settings import ServerSettings, Transport
+
+
+def serve(
+    transport: Annotated[
+        Transport | None, typer.Option(help="stdio (default) or http (streamable HTTP).")
+    ] = None,
+    host: Annotated[
+        str | None, typer.Option(help="HTTP bind address; non-loopback needs --token.")
+    ] = None,
+    port: Annotated[int | None, typer.Option(help="HTTP port.")] = None,
+    token: Annotated[
+        str | None,
+        typer.Option(help="Bearer token HTTP clients must send (or RANGER_TOKEN)."),
+    ] = None,
+    scene_seed: Annotated[int | None, typer.Option(help="Generated apartment seed.")] = None,
+    rooms: Annotated[int | None, typer.Option(help="Rooms of the generated apartment.")] = None,
+    scene_file: Annotated[Path | None, typer.Option(help="Scene file instead of a seed.")] = None,
+    start_seed: Annotated[int | None, typer.Option(help="Seed of the random start pose.")] = None,
+    width: Annotated[int | None, typer.Option(help="Camera width, pixels.")] = None,
+    height: Annotated[int | None, typer.Option(help="Camera height, pixels.")] = None,
+    preset: Annotated[str | None, typer.Option(help="Navigation preset.")] = None,
+    max_steps: Annotated[int | None, typer.Option(help="Most actions per motion call.")] = None,
+    max_motion_calls: Annotated[
+        int | None, typer.Option(help="Most motion calls over the server's life.")
+    ] = None,
+    dry_run: Annotated[
+        bool | None, typer.Option("--dry-run/--no-dry-run", help="Motion tools only plan.")
+    ] = None,
+    output_dir: Annotated[Path | None, typer.Option(help="Folder for server outputs.")] = None,
+    log_level: Annotated[str, typer.Option(help="Log level (logs go to stderr).")] = "INFO",
+) -> None:
+    """Serve the robot's tools over MCP. Every flag can also come from RANGER_<FLAG>."""
+    # stdout belongs to the protocol on stdio: every log line goes to stderr
+    logging.basicConfig(
+        stream=sys.stderr, level=log_level.upper(), format="%(asctime)s %(name)s %(message)s"
+    )
+    warnings.filterwarnings("ignore", message=".*TBB threading layer.*")
+    try:
+        settings = ServerSettings.from_env(
+            transport=transport,
+            host=host,
+            port=port,
+            token=token,
+            scene_seed=scene_seed,
+            rooms=rooms,
+            scene_file=scene_file,
+            start_seed=start_seed,
+            width=width,
+            height=height,
+            preset=preset,
+            max_steps=max_steps,
+            max_motion_calls=max_motion_calls,
+            dry_run=dry_run,
+            output_dir=output_dir,
+        )
+        from ranger.presets import get_preset
+
+        get_preset(settings.preset)
+    except ValueError as err:
+        typer.secho(f"error: {err}", err=True, fg=typer.colors.RED)
+        raise typer.Exit(2) from None
+    run(settings)
+
+
+def run(settings: ServerSettings) -> None:
+    """Run the server until the client goes away (stdio) or it is interrupted (HTTP)."""
+    from server.app import build_server
+
+    server = build_server(settings)
+    if settings.transport == Transport.STDIO:
+        server.run("stdio")
+        return
+    import anyio
+    import uvicorn
+
+    from server.auth import BearerTokenMiddleware
+
+    app = server.streamable_http_app(host=settings.host)
+    asgi = BearerTokenMiddleware(app, settings.token) if settings.token else app
+    logging.getLogger("ranger.server").info(
+        "serving MCP on http://%s:%d/mcp%s",
+        settings.host,
+        settings.port,
+        " (bearer token required)" if settings.token else "",
+    )
+    config = uvicorn.Config(asgi, host=settings.host, port=settings.port, log_level="warning")
+    anyio.run(uvicorn.Server(config).serve)
+
+
+def main() -> None:
+    typer.run(serve)
+
+
+if __name__ == "__main__":
+    main()

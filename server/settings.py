@@ -1,0 +1,96 @@
+"""Server settings: typed, from CLI flags and RANGER_* environment variables."""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from enum import StrEnum
+from pathlib import Path
+
+
+class Transport(StrEnum):
+    STDIO = "stdio"
+    HTTP = "http"
+
+
+@dataclass(frozen=True)
+class ServerSettings:
+    """What the server runs on and what callers may do.
+
+    Environment: the built-in simulator on a generated apartment (scene_seed, rooms) or a
+    scene file; width / height: camera pixels; start_seed: the robot's random start pose.
+    Limits: max_steps (per motion call), max_motion_calls, dry_run. Transport: stdio, or
+    streamable HTTP on host:port (loopback unless a bearer token is set)."""
+
+    scene_seed: int = 0
+    rooms: int | None = None
+    scene_file: Path | None = None
+    start_seed: int = 0
+    width: int = 640
+    height: int = 480
+    preset: str = "privileged"
+    max_steps: int = 500
+    max_motion_calls: int | None = None
+    dry_run: bool = False
+    output_dir: Path = Path("out/server")
+    transport: Transport = Transport.STDIO
+    host: str = "127.0.0.1"
+    port: int = 8765
+    token: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.width < 32 or self.height < 32:
+            raise ValueError(f"camera {self.width}x{self.height} is too small (>= 32x32)")
+        if not 0 < self.port < 65536:
+            raise ValueError(f"port {self.port} is not a TCP port")
+        if self.transport == Transport.HTTP and not is_loopback(self.host) and not self.token:
+            raise ValueError(
+                f"binding to {self.host} exposes the robot to the network: set a bearer token "
+                "(--token or RANGER_TOKEN) or bind to 127.0.0.1"
+            )
+
+    @classmethod
+    def from_env(cls, env: Mapping[str, str] | None = None, **overrides: object) -> ServerSettings:
+        """Settings from RANGER_<FIELD> variables (e.g. RANGER_SCENE_SEED=3), then overrides
+        (CLI flags, None meaning 'not given')."""
+        env = os.environ if env is None else env
+        values: dict[str, object] = {}
+        for f in fields(cls):
+            raw = env.get(f"RANGER_{f.name.upper()}")
+            if raw is not None and raw != "":
+                values[f.name] = _parse(f.name, raw, cls)
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        return replace(cls(), **values)  # type: ignore[arg-type]
+
+
+def _parse(name: str, raw: str, cls: type[ServerSettings]) -> object:
+    default = getattr(cls(), name)
+    try:
+        if name in ("rooms", "max_motion_calls"):
+            return int(raw)
+        if isinstance(default, bool):
+            if raw.lower() not in ("1", "0", "true", "false", "yes", "no"):
+                raise ValueError(raw)
+            return raw.lower() in ("1", "true", "yes")
+        if isinstance(default, int):
+            return int(raw)
+        if isinstance(default, Transport):
+            return Transport(raw)
+        if name in ("scene_file", "output_dir"):
+            return Path(raw)
+        return raw
+    except ValueError:
+        raise ValueError(f"RANGER_{name.upper()}={raw!r} is not a valid value") from None
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False

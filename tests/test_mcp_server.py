@@ -1,0 +1,337 @@
+"""The MCP server through the SDK's in-memory client: every tool, its errors, progress,
+cancellation, one motion call at a time, dry run and limits, prompts."""
+
+from __future__ import annotations
+
+import base64
+import math
+from collections.abc import Callable
+
+import anyio
+import cv2
+import numpy as np
+import pytest
+from mcp import Client
+from mcp_types import CallToolResult, ImageContent, TextContent
+
+from ranger.envs.sim.agent import AgentState
+from ranger.envs.sim.config import CameraConfig, SimConfig
+from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.envs.sim.views import look_at_object
+from ranger.perception.text_encoder import MiniLMTextEncoder
+from ranger.presets import build_sim_navigator, get_preset
+from ranger.session import RobotSession, SafetyLimits
+from server.app import build_server
+from server.settings import ServerSettings
+
+pytestmark = pytest.mark.anyio
+
+
+@pytest.fixture
+def anyio_backend() -> str:
+    return "asyncio"
+
+
+@pytest.fixture(scope="module")
+def text() -> MiniLMTextEncoder:
+    return MiniLMTextEncoder()
+
+
+@pytest.fixture(scope="module")
+def world(small_scene) -> SimWorld:  # type: ignore[no-untyped-def]
+    return SimWorld(small_scene, SimConfig(camera=CameraConfig(320, 240)))
+
+
+def _bed_start(world: SimWorld) -> AgentState:
+    """In the bedroom, facing away from the bed (the look-around finds it)."""
+    view = look_at_object(world, world.scene.objects_of("bed")[0])
+    assert view is not None
+    return AgentState(view.x_m, view.y_m, view.yaw_rad + math.pi)
+
+
+Factory = Callable[..., Callable[[ServerSettings], RobotSession]]
+
+
+@pytest.fixture
+def factory(world: SimWorld, text: MiniLMTextEncoder) -> Factory:
+    def make(**limits: object) -> Callable[[ServerSettings], RobotSession]:
+        def build(_: ServerSettings) -> RobotSession:
+            env = SimEnv(world, seed=0)
+            env.reset(_bed_start(world))
+            nav = build_sim_navigator(get_preset("privileged"), env, text)
+            return RobotSession(nav, SafetyLimits(**limits))  # type: ignore[arg-type]
+
+        return build
+
+    return make
+
+
+def _client(factory: Factory, **limits: object) -> Client:
+    return Client(build_server(ServerSettings(), factory(**limits)))
+
+
+def _text(r: CallToolResult) -> str:
+    return " ".join(c.text for c in r.content if isinstance(c, TextContent))
+
+
+async def _steps(c: Client) -> int:
+    r = await c.call_tool("get_status", {})
+    assert not r.is_error and r.structured_content is not None
+    return int(r.structured_content["steps_total"])
+
+
+async def test_tools_are_listed_with_schemas_and_annotations(factory: Factory) -> None:
+    async with _client(factory) as c:
+        tools = {t.name: t for t in (await c.list_tools()).tools}
+        assert set(tools) == {
+            "find_object",
+            "navigate_to",
+            "list_objects",
+            "get_value_map",
+            "get_observation",
+            "get_status",
+            "stop",
+        }  # preview_video arrives with the contextual-video issue
+        for name in ("list_objects", "get_value_map", "get_observation", "get_status"):
+            ann = tools[name].annotations
+            assert ann is not None and ann.read_only_hint is True
+        for name in ("find_object", "navigate_to"):
+            ann = tools[name].annotations
+            assert ann is not None and ann.read_only_hint is False
+            assert tools[name].output_schema is not None
+        q = tools["find_object"].input_schema["properties"]["query"]
+        assert q["maxLength"] == 500 and "description" in q
+        assert "max_steps" in tools["find_object"].input_schema["properties"]
+
+
+async def test_find_then_read_only_tools(factory: Factory, world: SimWorld) -> None:
+    progress: list[tuple[float, float | None, str | None]] = []
+
+    async def on_progress(p: float, total: float | None, msg: str | None) -> None:
+        progress.append((p, total, msg))
+
+    async with _client(factory) as c:
+        r = await c.call_tool(
+            "find_object", {"query": "bed", "max_steps": 150}, progress_callback=on_progress
+        )
+        assert not r.is_error, _text(r)
+        res = r.structured_content
+        assert res is not None and res["found"] is True and res["stop_reason"] == "reached"
+        assert res["object"]["label"] == "bed" and 1 <= res["steps"] <= 150
+        assert res["distance_m"] is not None and res["distance_m"] < 1.5
+        assert "bed" in _text(r) and "Found" in _text(r)
+        # progress: increasing step counts out of max_steps, with a readable message
+        assert progress and all(t == 150 for _, t, _ in progress)
+        assert [p for p, _, _ in progress] == sorted(p for p, _, _ in progress)
+        assert progress[-1][2] is not None and "step" in progress[-1][2]
+
+        r = await c.call_tool("list_objects", {"query": "bed", "limit": 5})
+        objs = r.structured_content["objects"]  # type: ignore[index]
+        assert not r.is_error and 1 <= len(objs) <= 5
+        assert objs[0]["label"] == "bed" and objs[0]["id"] == res["object"]["id"]
+        sims = [o["similarity"] for o in objs]
+        assert sims == sorted(sims, reverse=True)
+        r = await c.call_tool("list_objects", {"min_confidence": 0.99})
+        assert all(o["confidence"] >= 0.99 for o in r.structured_content["objects"])  # type: ignore[index]
+
+        r = await c.call_tool("get_value_map", {"query": "bed"})
+        assert not r.is_error
+        img = next(b for b in r.content if isinstance(b, ImageContent))
+        assert img.mime_type == "image/png"
+        png = cv2.imdecode(np.frombuffer(base64.b64decode(img.data), np.uint8), cv2.IMREAD_COLOR)
+        meta = r.structured_content
+        assert meta is not None and max(png.shape[:2]) <= 512
+        assert (meta["width_px"], meta["height_px"]) == (png.shape[1], png.shape[0])
+        x0, x1, y0, y1 = meta["bounds_m"]
+        assert x0 < x1 and y0 < y1 and meta["resolution_m"] == 0.05
+        assert meta["top_cells"] and meta["robot"] is not None
+        best = meta["top_cells"][0]
+        assert x0 <= best["x_m"] <= x1 and y0 <= best["y_m"] <= y1
+
+        r = await c.call_tool("get_observation", {"max_side_px": 200})
+        img = next(b for b in r.content if isinstance(b, ImageContent))
+        jpg = cv2.imdecode(np.frombuffer(base64.b64decode(img.data), np.uint8), cv2.IMREAD_COLOR)
+        assert img.mime_type == "image/jpeg" and jpg.shape[:2] == (150, 200)
+
+        r = await c.call_tool("get_status", {})
+        st = r.structured_content
+        assert st is not None and st["steps_total"] == res["steps"] and st["running"] is None
+        assert st["objects"] >= 1 and st["mapped_area_m2"] > 1.0
+
+        # navigate_to by label and by id reach the mapped bed; by point goes back
+        r = await c.call_tool("navigate_to", {"target": "bed", "max_steps": 100})
+        assert not r.is_error and r.structured_content["found"] is True  # type: ignore[index]
+        start = _bed_start(world)
+        r = await c.call_tool(
+            "navigate_to", {"target": {"x_m": start.x_m, "y_m": start.y_m}, "max_steps": 150}
+        )
+        back = r.structured_content
+        assert not r.is_error and back is not None and back["stop_reason"] == "reached"
+        assert math.hypot(back["pose"]["x_m"] - start.x_m, back["pose"]["y_m"] - start.y_m) < 0.4
+
+
+async def test_bad_input_is_refused_and_moves_nothing(factory: Factory) -> None:
+    async with _client(factory, max_steps_per_call=200) as c:
+        r = await c.call_tool("find_object", {"query": "bed", "max_steps": 20})
+        assert not r.is_error
+        before = await c.call_tool("get_status", {})
+        bad: list[tuple[str, dict[str, object], str]] = [
+            ("find_object", {"query": ""}, "at least 1 character"),
+            ("find_object", {"query": "   "}, "query is empty"),
+            ("find_object", {"query": "x" * 10_000}, "at most 500"),
+            ("find_object", {"query": "bed", "max_steps": -3}, "greater than or equal to 1"),
+            ("find_object", {"query": "bed", "max_steps": 10**9}, "over this server's limit"),
+            ("find_object", {"query": 42}, "valid string"),
+            ("find_object", {}, "query"),
+            ("navigate_to", {"target": 999}, "no mapped object has id 999"),
+            ("navigate_to", {"target": "spaceship"}, "no mapped object matches"),
+            ("navigate_to", {"target": {"x_m": 500.0, "y_m": 0.0}}, "outside the mapped area"),
+            ("navigate_to", {"target": {"x_m": "a", "y_m": 0}}, "target"),
+            ("list_objects", {"limit": 0}, "greater than or equal to 1"),
+            ("list_objects", {"min_confidence": 2}, "less than or equal to 1"),
+            ("get_value_map", {"query": ""}, "at least 1 character"),
+            ("get_observation", {"max_side_px": 5}, "greater than or equal to 16"),
+        ]
+        for tool, args, message in bad:
+            r = await c.call_tool(tool, args)
+            assert r.is_error, (tool, args)
+            assert message in _text(r), (tool, args, _text(r))
+        after = await c.call_tool("get_status", {})
+        assert after.structured_content == before.structured_content  # nothing moved
+
+
+async def test_point_inside_a_wall_is_refused(world: SimWorld, text: MiniLMTextEncoder) -> None:
+    env = SimEnv(world, seed=0)
+    env.reset(_bed_start(world))
+    nav = build_sim_navigator(get_preset("privileged"), env, text)
+    session = RobotSession(nav)
+    nav.find("bed", 20)
+    g = nav.grids
+    assert g is not None
+    rows, cols = np.nonzero(g.obstacle)
+    x, y = g.to_world(int(rows[0]), int(cols[0]))
+    async with Client(build_server(ServerSettings(), lambda _: session)) as c:
+        steps = await _steps(c)
+        r = await c.call_tool("navigate_to", {"target": {"x_m": x, "y_m": y}})
+        assert r.is_error and "wall or obstacle" in _text(r)
+        assert await _steps(c) == steps
+
+
+async def test_cancel_stops_the_robot_and_the_next_call_works(factory: Factory) -> None:
+    async with _client(factory) as c:
+        first = anyio.Event()
+
+        async def on_progress(p: float, total: float | None, msg: str | None) -> None:
+            if p >= 3:
+                first.set()
+
+        async def run(scope: anyio.CancelScope) -> None:
+            with scope:
+                await c.call_tool(
+                    "find_object",
+                    {"query": "refrigerator", "max_steps": 400},
+                    progress_callback=on_progress,
+                )
+
+        scope = anyio.CancelScope()
+        async with anyio.create_task_group() as tg:
+            tg.start_soon(run, scope)
+            with anyio.fail_after(60):
+                await first.wait()
+            scope.cancel()
+        # the server has wound the call down: no further action
+        with anyio.fail_after(30):
+            while True:
+                st = (await c.call_tool("get_status", {})).structured_content
+                assert st is not None
+                if st["running"] is None:
+                    break
+                await anyio.sleep(0.05)
+        steps = st["steps_total"]
+        assert 3 <= steps < 400
+        await anyio.sleep(0.5)
+        assert await _steps(c) == steps
+        r = await c.call_tool("find_object", {"query": "bed", "max_steps": 5})
+        assert not r.is_error and 1 <= r.structured_content["steps"] <= 5  # type: ignore[index]
+        assert await _steps(c) > steps
+
+
+async def test_one_motion_call_at_a_time_and_stop(factory: Factory) -> None:
+    async with _client(factory) as c:
+        started = anyio.Event()
+        results: list[CallToolResult] = []
+
+        async def on_progress(p: float, total: float | None, msg: str | None) -> None:
+            started.set()
+
+        async def run() -> None:
+            results.append(
+                await c.call_tool(
+                    "find_object",
+                    {"query": "refrigerator", "max_steps": 400},
+                    progress_callback=on_progress,
+                )
+            )
+
+        async with anyio.create_task_group() as tg:
+            tg.start_soon(run)
+            with anyio.fail_after(60):
+                await started.wait()
+            r = await c.call_tool("navigate_to", {"target": {"x_m": 0.0, "y_m": 0.0}})
+            assert r.is_error and "find_object('refrigerator') is still running" in _text(r)
+            # read-only tools answer meanwhile
+            r = await c.call_tool("list_objects", {})
+            assert not r.is_error
+            r = await c.call_tool("get_status", {})
+            assert r.structured_content["running"] == "find_object('refrigerator')"  # type: ignore[index]
+            r = await c.call_tool("stop", {})
+            assert r.structured_content == {"stopped": "find_object('refrigerator')"}
+        res = results[0].structured_content
+        assert res is not None and res["stop_reason"] == "cancelled" and res["steps"] < 400
+        r = await c.call_tool("stop", {})
+        assert r.structured_content == {"stopped": None} and "Nothing" in _text(r)
+
+
+async def test_dry_run_plans_without_moving(factory: Factory) -> None:
+    async with _client(factory, dry_run=True) as c:
+        r = await c.call_tool("find_object", {"query": "bed"})
+        res = r.structured_content
+        assert not r.is_error and res is not None
+        assert res["dry_run"] is True and res["steps"] == 0 and res["stop_reason"] == "dry_run"
+        assert res["plan"]["mode"] in ("explore", "goal", "verify")
+        assert "did not move" in _text(r)
+        assert await _steps(c) == 0
+
+
+async def test_motion_call_cap(factory: Factory) -> None:
+    async with _client(factory, max_motion_calls=1) as c:
+        r = await c.call_tool("find_object", {"query": "bed", "max_steps": 3})
+        assert not r.is_error
+        r = await c.call_tool("find_object", {"query": "bed", "max_steps": 3})
+        assert r.is_error and "allows 1 motion calls" in _text(r)
+        assert await _steps(c) == 3
+
+
+async def test_prompts(factory: Factory) -> None:
+    async with _client(factory) as c:
+        names = {p.name for p in (await c.list_prompts()).prompts}
+        assert names == {"find_and_report", "what_have_you_seen", "look_before_moving"}
+        p = await c.get_prompt("find_and_report", {"what": "toilet"})
+        body = p.messages[0].content
+        assert isinstance(body, TextContent)
+        assert "list_objects" in body.text and "find_object" in body.text and "toilet" in body.text
+
+
+def test_settings_from_env_and_http_needs_a_token_off_loopback() -> None:
+    s = ServerSettings.from_env(
+        {"RANGER_SCENE_SEED": "3", "RANGER_DRY_RUN": "true", "RANGER_MAX_MOTION_CALLS": "2"},
+        max_steps=50,
+    )
+    assert (s.scene_seed, s.dry_run, s.max_motion_calls, s.max_steps) == (3, True, 2, 50)
+    with pytest.raises(ValueError, match="RANGER_PORT='x' is not a valid value"):
+        ServerSettings.from_env({"RANGER_PORT": "x"})
+    with pytest.raises(ValueError, match="set a bearer token"):
+        ServerSettings.from_env({"RANGER_TRANSPORT": "http", "RANGER_HOST": "0.0.0.0"})
+    ok = ServerSettings.from_env({"RANGER_TRANSPORT": "http", "RANGER_HOST": "0.0.0.0"}, token="t")
+    assert ok.token == "t"
+    assert ServerSettings.from_env({"RANGER_TRANSPORT": "http"}).host == "127.0.0.1"

@@ -1,0 +1,253 @@
+"""What every tool module shares: the session lookup, worker threads, progress, result models."""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+from typing import Any, TypeVar
+
+import anyio
+from mcp.server.mcpserver import Context
+from mcp.server.mcpserver.exceptions import ToolError
+from mcp_types import CallToolResult, TextContent
+from pydantic import BaseModel, Field
+
+from ranger.navigator import NavResult, PlanPreview, StepEvent
+from ranger.session import ObjectReport, RobotSession, SessionError
+
+R = TypeVar("R")
+
+READ_ONLY = {"read_only_hint": True, "destructive_hint": False, "open_world_hint": False}
+MOVES = {"read_only_hint": False, "destructive_hint": False, "idempotent_hint": False}
+
+
+@dataclass(frozen=True)
+class AppState:
+    """What the server's lifespan hands to every tool."""
+
+    session: RobotSession
+
+
+def session_of(ctx: Context[Any]) -> RobotSession:
+    state = ctx.request_context.lifespan_context
+    if not isinstance(state, AppState):
+        raise ToolError("the server is not set up (no robot session)")
+    return state.session
+
+
+async def in_thread(fn: Callable[..., R], *args: Any) -> R:
+    """Run fn off the event loop (it may wait for a navigation step to finish), mapping
+    rejected requests to tool errors."""
+    try:
+        return await anyio.to_thread.run_sync(partial(fn, *args))
+    except SessionError as err:
+        raise ToolError(str(err)) from None
+
+
+async def run_motion(
+    ctx: Context[Any],
+    session: RobotSession,
+    start: Callable[[Callable[[StepEvent], None]], R],
+    max_steps: int,
+) -> R:
+    """Run a motion call in a worker thread, forward progress, and stop it when cancelled.
+
+    Cancellation (the client's notifications/cancelled, or the server shutting down) stops
+    the navigator after its current step and waits for it, so that no action is sent after
+    this returns; the map built so far is kept."""
+    events: queue.SimpleQueue[StepEvent] = queue.SimpleQueue()
+    done = threading.Event()
+    box: dict[str, Any] = {}
+
+    def work() -> None:
+        try:
+            box["result"] = start(events.put)
+        except BaseException as err:
+            box["error"] = err
+        finally:
+            done.set()
+
+    threading.Thread(target=work, name="ranger-motion", daemon=True).start()
+    try:
+        while not done.is_set():
+            await anyio.sleep(0.05)
+            last = None
+            while True:
+                try:
+                    last = events.get_nowait()
+                except queue.Empty:
+                    break
+            if last is not None:
+                await ctx.report_progress(last.step_in_call, max_steps, progress_message(last))
+    except BaseException:
+        session.stop()
+        with anyio.CancelScope(shield=True):
+            await anyio.to_thread.run_sync(done.wait, 60.0)
+        raise
+    if "error" in box:
+        err = box["error"]
+        if isinstance(err, SessionError):
+            raise ToolError(str(err)) from None
+        raise err
+    return box["result"]
+
+
+def progress_message(ev: StepEvent) -> str:
+    where = f" at ({ev.pose.x_m:.2f}, {ev.pose.y_m:.2f})"
+    goal = f" -> {ev.target}" if ev.target else ""
+    return f"step {ev.step_in_call}: {ev.mode} {ev.action.value}{where}{goal}"
+
+
+# -- result models ---------------------------------------------------------------------------
+class ObjectInfo(BaseModel):
+    """A mapped object."""
+
+    id: int = Field(description="Object id in the map (use it with navigate_to).")
+    label: str = Field(description="Most frequent detected label.")
+    confidence: float = Field(description="Highest detection score seen, 0..1.")
+    position_m: tuple[float, float, float] = Field(
+        description="Centre (x, y, z) in meters, map frame (z up, origin where mapping began)."
+    )
+    size_m: tuple[float, float, float] = Field(description="Bounding-box extent in meters.")
+    observations: int = Field(description="Detections fused into this object.")
+    distance_m: float | None = Field(
+        None, description="Horizontal distance from the robot to the object's nearest point."
+    )
+    similarity: float | None = Field(
+        None, description="Cosine similarity of the object's feature to the query (-1..1)."
+    )
+
+    @classmethod
+    def of(cls, r: ObjectReport) -> ObjectInfo:
+        return cls(
+            id=r.id,
+            label=r.label,
+            confidence=r.confidence,
+            position_m=r.position_m,
+            size_m=r.size_m,
+            observations=r.observations,
+            distance_m=r.distance_m,
+            similarity=r.similarity,
+        )
+
+
+class PoseInfo(BaseModel):
+    x_m: float = Field(description="Position x, meters (map frame).")
+    y_m: float = Field(description="Position y, meters (map frame).")
+    yaw_deg: float = Field(description="Heading, degrees counter-clockwise from +x.")
+
+
+class PlanInfo(BaseModel):
+    """What a dry run would head for."""
+
+    mode: str = Field(description="goal, verify, explore, navigate or none.")
+    target: str = Field(description="What the planner chose.")
+    target_xy_m: tuple[float, float] | None = Field(description="Target position, meters.")
+    distance_m: float | None = Field(description="Travel distance on the current map, meters.")
+    reachable: bool
+
+
+class NavigationResult(BaseModel):
+    """The outcome of find_object / navigate_to."""
+
+    found: bool = Field(description="True when the robot stopped at the target.")
+    stop_reason: str = Field(
+        description="reached, not_found, step_limit, unreachable, cancelled or dry_run."
+    )
+    object: ObjectInfo | None = Field(None, description="The object reached, if any.")
+    distance_m: float | None = Field(
+        None, description="Estimated distance from the robot to the object, meters."
+    )
+    steps: int = Field(description="Actions taken by this call.")
+    path_length_m: float = Field(description="Distance walked by this call, meters.")
+    pose: PoseInfo | None = Field(None, description="Robot pose after the call.")
+    dry_run: bool = Field(False, description="True when the server only planned (no motion).")
+    plan: PlanInfo | None = Field(None, description="Dry runs: what the robot would do.")
+
+
+def pose_info(session: RobotSession) -> PoseInfo | None:
+    p = session.navigator.pose
+    if p is None:
+        return None
+    return PoseInfo(
+        x_m=round(p.x_m, 3), y_m=round(p.y_m, 3), yaw_deg=round(math.degrees(p.yaw_rad), 1)
+    )
+
+
+def navigation_result(
+    session: RobotSession, out: NavResult | PlanPreview, verb: str
+) -> CallToolResult:
+    """Structured result plus one line for a person to read."""
+    pose = pose_info(session)
+    if isinstance(out, PlanPreview):
+        plan = PlanInfo(
+            mode=out.mode,
+            target=out.target,
+            target_xy_m=out.target_xy,
+            distance_m=None if out.distance_m is None else round(out.distance_m, 2),
+            reachable=out.reachable,
+        )
+        res = NavigationResult(
+            found=False,
+            stop_reason="dry_run",
+            steps=0,
+            path_length_m=0.0,
+            pose=pose,
+            dry_run=True,
+            plan=plan,
+        )
+        dist = f", {out.distance_m:.1f} m away" if out.distance_m is not None else ""
+        text = f"Dry run (the robot did not move): would head for {out.target} ({out.mode}){dist}."
+        return _result(res, text)
+    obj = None
+    if out.object is not None:
+        o = out.object
+        obj = ObjectInfo(
+            id=o.id,
+            label=o.label,
+            confidence=round(o.confidence, 4),
+            position_m=tuple(round(v, 3) for v in o.position),
+            size_m=tuple(round(v, 3) for v in o.size),
+            observations=o.observations,
+            distance_m=None if out.distance_m is None else round(out.distance_m, 3),
+        )
+    res = NavigationResult(
+        found=out.found,
+        stop_reason=out.reason.value,
+        object=obj,
+        distance_m=None if out.distance_m is None else round(out.distance_m, 3),
+        steps=out.steps,
+        path_length_m=round(out.path_length_m, 2),
+        pose=pose,
+    )
+    walked = f"{out.steps} steps, {out.path_length_m:.1f} m walked"
+    if out.found and obj is not None:
+        x, y, _ = obj.position_m
+        text = (
+            f"{verb} {obj.label} (id {obj.id}, confidence {obj.confidence:.2f}) at "
+            f"({x:.2f}, {y:.2f}) m, {out.distance_m or 0.0:.2f} m from the robot; {walked}."
+        )
+    elif out.found:
+        text = f"Arrived; {walked}."
+    else:
+        text = f"Not reached ({out.reason.value.replace('_', ' ')}); {walked}."
+    return _result(res, text)
+
+
+def _result(model: BaseModel, text: str) -> CallToolResult:
+    return CallToolResult(
+        content=[TextContent(type="text", text=text)],
+        structured_content=model.model_dump(mode="json"),
+    )
+
+
+def structured(model: BaseModel, text: str, *extra: Any) -> CallToolResult:
+    """A result with the model as structured content, a text line and extra content blocks."""
+    return CallToolResult(
+        content=[*extra, TextContent(type="text", text=text)],
+        structured_content=model.model_dump(mode="json"),
+    )
