@@ -8,6 +8,7 @@ from collections import Counter
 import numpy as np
 
 from ranger.envs.base import Action
+from ranger.geometry.base import GeometryEstimate, PointMap
 from ranger.mapping.grids import GridConfig, OccupancyGrids
 from ranger.mapping.object_map import MappedObject
 from ranger.mapping.value_map import ValueMap
@@ -172,3 +173,54 @@ def test_footprint_at_the_map_edge() -> None:
     assert g.known_free[-1, -1]
     trav = FMMPlanner().traversible(g, Pose2D(x, y, 0.0))
     assert trav.shape == g.shape
+
+
+def _fan_estimate(distance_m: float, seen: np.ndarray) -> GeometryEstimate:
+    """One row of floor points at distance_m over -30..30 degrees; identity pose, so camera
+    coordinates are world coordinates here. Columns where `seen` is False are not confident."""
+    ang = np.radians(np.linspace(-30, 30, len(seen)))
+    pts = np.stack([distance_m * np.cos(ang), distance_m * np.sin(ang), np.zeros_like(ang)], 1)
+    conf = np.where(seen, 5.0, 0.0).astype(np.float32)
+    pm = PointMap(pts[None].astype(np.float32), conf[None], stride=1)
+    return GeometryEstimate(0, np.eye(4), True, pm, floor_z_m=0.0)
+
+
+def test_free_space_fan_does_not_bridge_unseen_columns() -> None:
+    """Regression: the fan used to be one polygon over all columns that saw floor, so a gap
+    between them (a door jamb, a room seen through a door) became free and explored."""
+    g = _grids()
+    seen = np.ones(31, dtype=bool)
+    seen[10:21] = False  # -10..10 degrees hidden
+    g.integrate(_fan_estimate(2.5, seen))
+    assert not g.known_free[g.to_cell(2.0, 0.0)]
+    assert not g.explored[g.to_cell(2.0, 0.0)]
+    side = 2.0 * math.tan(math.radians(22))
+    assert g.known_free[g.to_cell(2.0 * math.cos(math.radians(22)), side)]
+    assert g.known_free[g.to_cell(2.0 * math.cos(math.radians(22)), -side)]
+
+
+def test_free_space_fan_is_centred_on_cells() -> None:
+    """Regression: fan vertices were rounded from cell corners (half a cell off)."""
+    g = _grids()
+    g.integrate(_fan_estimate(2.0, np.ones(31, dtype=bool)))
+    rows, cols = np.nonzero(g.known_free)
+    xy = g.cells_to_world(np.stack([rows, cols], 1))
+    assert np.hypot(xy[:, 0], xy[:, 1]).max() <= 2.0 + 0.05
+    # symmetric about the optical axis up to one cell
+    assert abs(xy[:, 1].max() + xy[:, 1].min()) <= 0.05 + 1e-9
+
+
+def test_escape_cells_stay_traversible_next_to_a_wall() -> None:
+    """Regression: a final `clear > relaxed_radius` mask removed the escape cells again, so a
+    robot pressed against a wall could only 'move' within its own 3x3 cells."""
+    g = _grids()
+    g.explored[:] = True
+    wall_row, _ = g.to_cell(0.0, 0.10)
+    g.obstacle_hits[wall_row, :] = 5
+    g._grow(0, 0, g.shape[0] - 1, g.shape[1] - 1)
+    planner = FMMPlanner()
+    pose = Pose2D(0.0, 0.0, 0.0)
+    trav = planner.traversible(g, pose)
+    assert not trav[wall_row, :].any()  # never into the wall
+    assert trav[g.to_cell(0.25, 0.0)] and trav[g.to_cell(-0.25, 0.0)]
+    assert trav[g.to_cell(0.0, -0.25)]  # away from the wall

@@ -154,7 +154,9 @@ class OccupancyGrids:
         is_floor = ok & (np.abs(height) <= c.floor_tolerance_m)
         rows, cols, inside = self.cells_of(pw[in_band])
         np.add.at(self.obstacle_hits, (rows[inside], cols[inside]), 1)
-        rows, cols, inside = self.cells_of(pw[ok])
+        # ceiling points say nothing about the floor under them
+        seen = ok & (height < c.obstacle_band_m[1])
+        rows, cols, inside = self.cells_of(pw[seen])
         self.explored[rows[inside], cols[inside]] = True
         if inside.any():
             self._grow(
@@ -163,33 +165,53 @@ class OccupancyGrids:
                 int(rows[inside].max()),
                 int(cols[inside].max()),
             )
-        # free-space fan: per column, floor up to the nearest obstacle (a 2D "laser scan")
-        cam = T[:3, 3]
+        self._integrate_fan(T[:3, 3], pw, in_band, is_floor)
+
+    def _integrate_fan(
+        self, cam: np.ndarray, pw: np.ndarray, in_band: np.ndarray, is_floor: np.ndarray
+    ) -> None:
+        """Free space as a 2D "laser scan": per image column, the floor up to the nearest
+        obstacle (or up to the obstacle itself when no floor shows in that column). Only
+        adjacent columns that both saw something are joined (one triangle each), so space
+        hidden between columns (beyond a door jamb, behind a sofa) stays unknown."""
+        c = self.config
         d2 = np.hypot(pw[..., 0] - cam[0], pw[..., 1] - cam[1])
-        big = 1e9
-        obst_d = np.where(in_band, d2, big).min(axis=0)
+        obst_d = np.where(in_band, d2, np.inf).min(axis=0)
         floor_d = np.where(is_floor & (d2 < obst_d[None, :]), d2, -1.0)
         reach_idx = floor_d.argmax(axis=0)
-        reach = floor_d[reach_idx, np.arange(floor_d.shape[1])]
-        cols_ok = reach > 0
-        if cols_ok.sum() >= 2:
-            j = np.flatnonzero(cols_ok)
-            end = pw[reach_idx[j], j, :2]
-            poly = np.vstack([cam[None, :2], end])
-            r = c.resolution_m
-            pix = np.stack(
-                [(poly[:, 0] - self.origin_xy[0]) / r, (poly[:, 1] - self.origin_xy[1]) / r], 1
-            )
-            pix = np.round(pix).astype(np.int32)
-            c0, r0 = np.maximum(pix.min(axis=0), 0)
-            c1, r1 = np.minimum(pix.max(axis=0), [self.shape[1] - 1, self.shape[0] - 1])
-            if c1 >= c0 and r1 >= r0:
-                mask = np.zeros((r1 - r0 + 1, c1 - c0 + 1), dtype=np.uint8)
-                cv2.fillPoly(mask, [pix - np.array([c0, r0])], 1)
-                fan = mask.astype(bool)
-                self.known_free[r0 : r1 + 1, c0 : c1 + 1] |= fan
-                self.explored[r0 : r1 + 1, c0 : c1 + 1] |= fan
-                self._grow(int(r0), int(c0), int(r1), int(c1))
+        cols = np.arange(floor_d.shape[1])
+        valid = floor_d[reach_idx, cols] > 0
+        end = pw[reach_idx, cols, :2]
+        # a column that sees an obstacle but no floor (a wall close by, the floor in front of
+        # it below the image): its ray crossed the obstacle band unblocked up to the obstacle
+        obst_idx = np.where(in_band, d2, np.inf).argmin(axis=0)
+        wall_only = ~valid & np.isfinite(obst_d)
+        end[wall_only] = pw[obst_idx[wall_only], cols[wall_only], :2]
+        valid |= wall_only
+        pairs = np.flatnonzero(valid[:-1] & valid[1:])
+        if len(pairs) == 0:
+            return
+        r = c.resolution_m
+        # fillPoly pixel centres sit on integers; cell (i, j) has its centre at (j + 0.5) r
+        cam_px = (cam[:2] - np.asarray(self.origin_xy)) / r - 0.5
+        end_px = (end - np.asarray(self.origin_xy)) / r - 0.5
+        tris = np.stack(
+            [np.broadcast_to(cam_px, (len(pairs), 2)), end_px[pairs], end_px[pairs + 1]], 1
+        )
+        tris = np.round(tris).astype(np.int32)
+        lo = np.maximum(tris.reshape(-1, 2).min(axis=0), 0)
+        hi = np.minimum(tris.reshape(-1, 2).max(axis=0), [self.shape[1] - 1, self.shape[0] - 1])
+        (c0, r0), (c1, r1) = lo, hi
+        if c1 < c0 or r1 < r0:
+            return
+        mask = np.zeros((r1 - r0 + 1, c1 - c0 + 1), dtype=np.uint8)
+        # one call per triangle: fillPoly on overlapping polygons fills by parity (holes)
+        for tri in tris - lo:
+            cv2.fillConvexPoly(mask, tri, 1)
+        fan = mask.astype(bool)
+        self.known_free[r0 : r1 + 1, c0 : c1 + 1] |= fan
+        self.explored[r0 : r1 + 1, c0 : c1 + 1] |= fan
+        self._grow(int(r0), int(c0), int(r1), int(c1))
 
     def mark_footprint(self, x_m: float, y_m: float, radius_m: float) -> None:
         """The robot stands here: its footprint is free and explored."""

@@ -122,8 +122,6 @@ class FMMPlanner:
             near = (rr - r) ** 2 + (cc - col) ** 2 <= k * k
             here = float(clear[r, col])
             trav[win] |= near & (clear[win] >= max(here - 0.01, c.escape_clearance_m))
-        # where the robot bumped into something unseen, do not plan through again
-        trav &= (clear > c.relaxed_radius_m) | grids.visited
         trav[max(r - 1, 0) : r + 2, max(col - 1, 0) : col + 2] = True
         return trav
 
