@@ -22,7 +22,13 @@ from ranger.navigator import (
     PlanPreview,
     StepEvent,
 )
-from ranger.viz.maps import crop_bounds_m, encode_jpeg, encode_png, render_value_map
+from ranger.viz.maps import (
+    crop_bounds_m,
+    encode_jpeg,
+    encode_png,
+    render_nav_map,
+    render_value_map,
+)
 
 Target = int | str | tuple[float, float]
 
@@ -309,6 +315,15 @@ class RobotSession:
             tuple(top),
             int(finite.sum()),
         )
+
+    def nav_map_png(self) -> bytes | None:
+        """PNG of the obstacle / explored / frontier map with the path and objects (None
+        before the first frame)."""
+        nav = self.navigator
+        with nav.lock:
+            if nav.grids is None:
+                return None
+            return encode_png(render_nav_map(nav.grids, nav.trajectory, list(nav.objects)))
 
     def observation(self, max_side_px: int = 320) -> tuple[bytes, int, int]:
         """The latest camera frame as a JPEG (the robot's view at its last step), with its

@@ -66,7 +66,7 @@ def build_server(
 
         session = await anyio.to_thread.run_sync(session_factory, settings)
         try:
-            yield AppState(session)
+            yield AppState(session, settings.output_dir)
         finally:
             if session.stop() is not None:
                 log.info("server shutting down: robot stopped")

@@ -21,7 +21,8 @@ class ServerSettings:
 
     Environment: the built-in simulator on a generated apartment (scene_seed, rooms) or a
     scene file; width / height: camera pixels; start_seed: the robot's random start pose.
-    Limits: max_steps (per motion call), max_motion_calls, dry_run. Transport: stdio, or
+    Limits: max_steps (per motion call), max_motion_calls, dry_run. output_dir: where each
+    motion call leaves a PNG of the map (None: nowhere). Transport: stdio, or
     streamable HTTP on host:port (loopback unless a bearer token is set)."""
 
     scene_seed: int = 0
@@ -34,7 +35,7 @@ class ServerSettings:
     max_steps: int = 500
     max_motion_calls: int | None = None
     dry_run: bool = False
-    output_dir: Path = Path("out/server")
+    output_dir: Path | None = Path("out/server")
     transport: Transport = Transport.STDIO
     host: str = "127.0.0.1"
     port: int = 8765

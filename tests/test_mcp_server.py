@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import anyio
 import cv2
@@ -66,8 +67,8 @@ def factory(world: SimWorld, text: MiniLMTextEncoder) -> Factory:
     return make
 
 
-def _client(factory: Factory, **limits: object) -> Client:
-    return Client(build_server(ServerSettings(), factory(**limits)))
+def _client(factory: Factory, output_dir: Path | None = None, **limits: object) -> Client:
+    return Client(build_server(ServerSettings(output_dir=output_dir), factory(**limits)))
 
 
 def _text(r: CallToolResult) -> str:
@@ -104,13 +105,13 @@ async def test_tools_are_listed_with_schemas_and_annotations(factory: Factory) -
         assert "max_steps" in tools["find_object"].input_schema["properties"]
 
 
-async def test_find_then_read_only_tools(factory: Factory, world: SimWorld) -> None:
+async def test_find_then_read_only_tools(factory: Factory, world: SimWorld, tmp_path: Path) -> None:
     progress: list[tuple[float, float | None, str | None]] = []
 
     async def on_progress(p: float, total: float | None, msg: str | None) -> None:
         progress.append((p, total, msg))
 
-    async with _client(factory) as c:
+    async with _client(factory, tmp_path / "maps") as c:
         r = await c.call_tool(
             "find_object", {"query": "bed", "max_steps": 150}, progress_callback=on_progress
         )
@@ -120,6 +121,8 @@ async def test_find_then_read_only_tools(factory: Factory, world: SimWorld) -> N
         assert res["object"]["label"] == "bed" and 1 <= res["steps"] <= 150
         assert res["distance_m"] is not None and res["distance_m"] < 1.5
         assert "bed" in _text(r) and "Found" in _text(r)
+        saved = Path(res["map_file"])
+        assert saved.parent == tmp_path / "maps" and saved.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         # progress: increasing step counts out of max_steps, with a readable message
         assert progress and all(t == 150 for _, t, _ in progress)
         assert [p for p, _, _ in progress] == sorted(p for p, _, _ in progress)
@@ -210,7 +213,7 @@ async def test_point_inside_a_wall_is_refused(world: SimWorld, text: MiniLMTextE
     assert g is not None
     rows, cols = np.nonzero(g.obstacle)
     x, y = g.to_world(int(rows[0]), int(cols[0]))
-    async with Client(build_server(ServerSettings(), lambda _: session)) as c:
+    async with Client(build_server(ServerSettings(output_dir=None), lambda _: session)) as c:
         steps = await _steps(c)
         r = await c.call_tool("navigate_to", {"target": {"x_m": x, "y_m": y}})
         assert r.is_error and "wall or obstacle" in _text(r)

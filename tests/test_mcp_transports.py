@@ -12,7 +12,6 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import anyio
 import httpx
 import httpx2
 import pytest
@@ -20,6 +19,7 @@ from mcp import Client, StdioServerParameters
 from mcp.client.streamable_http import streamable_http_client
 
 ROOT = Path(__file__).resolve().parents[1]
+HTTP_ARGS = ["--transport", "http", "--port"]
 SMALL = ["--scene-seed", "1", "--rooms", "4", "--width", "160", "--height", "120"]
 
 
@@ -35,10 +35,9 @@ def _free_port() -> int:
 
 
 @pytest.mark.anyio
-async def test_stdio_subprocess() -> None:
-    params = StdioServerParameters(
-        command=sys.executable, args=["-m", "server", *SMALL, "--max-steps", "30"], cwd=ROOT
-    )
+async def test_stdio_subprocess(tmp_path: Path) -> None:
+    args = ["-m", "server", *SMALL, "--max-steps", "30", "--output-dir", str(tmp_path)]
+    params = StdioServerParameters(command=sys.executable, args=args, cwd=ROOT)
     async with Client(params) as c:
         names = {t.name for t in (await c.list_tools()).tools}
         assert {"find_object", "list_objects", "get_value_map", "stop"} <= names
@@ -48,15 +47,17 @@ async def test_stdio_subprocess() -> None:
         r = await c.call_tool("list_objects", {})
         assert not r.is_error
         r = await c.call_tool("find_object", {"query": "sofa", "max_steps": 31})
-        assert r.is_error  # over the --max-steps limit
+        assert r.is_error and "limit of 30" in " ".join(getattr(b, "text", "") for b in r.content)
+    assert len(list(tmp_path.glob("find_object_*.png"))) == 1
 
 
 @pytest.fixture
-def http_server() -> Iterator[tuple[str, str]]:
+def http_server(tmp_path: Path) -> Iterator[tuple[str, str]]:
     port = _free_port()
     token = "test-token-123"
+    tmp = str(tmp_path)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "server", *SMALL, "--transport", "http", "--port", str(port)],
+        [sys.executable, "-m", "server", *SMALL, *HTTP_ARGS, str(port), "--output-dir", tmp],
         cwd=ROOT,
         env={**os.environ, "RANGER_TOKEN": token},
         stdout=subprocess.DEVNULL,

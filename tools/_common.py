@@ -8,6 +8,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from pathlib import Path
 from typing import Any, TypeVar
 
 import anyio
@@ -27,9 +28,30 @@ MOVES = {"read_only_hint": False, "destructive_hint": False, "idempotent_hint": 
 
 @dataclass(frozen=True)
 class AppState:
-    """What the server's lifespan hands to every tool."""
+    """What the server's lifespan hands to every tool: the robot session and the folder
+    where each motion call leaves its map (None: keep nothing on disk)."""
 
     session: RobotSession
+    output_dir: Path | None = None
+
+
+def save_map(ctx: Context[Any], tool: str) -> str | None:
+    """Write the navigation map after a motion call (atomically); returns the file's path."""
+    state = ctx.request_context.lifespan_context
+    if not isinstance(state, AppState) or state.output_dir is None:
+        return None
+    png = state.session.nav_map_png()
+    if png is None:
+        return None
+    state.output_dir.mkdir(parents=True, exist_ok=True)
+    path = (
+        state.output_dir
+        / f"{tool}_{state.session.status().motion_calls:04d}_step{state.session.navigator.steps:05d}.png"
+    )
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(png)
+    tmp.replace(path)
+    return str(path)
 
 
 def session_of(ctx: Context[Any]) -> RobotSession:
@@ -167,6 +189,9 @@ class NavigationResult(BaseModel):
     pose: PoseInfo | None = Field(None, description="Robot pose after the call.")
     dry_run: bool = Field(False, description="True when the server only planned (no motion).")
     plan: PlanInfo | None = Field(None, description="Dry runs: what the robot would do.")
+    map_file: str | None = Field(
+        None, description="PNG of the robot's map after this call, on the server's disk."
+    )
 
 
 def pose_info(session: RobotSession) -> PoseInfo | None:
@@ -179,7 +204,7 @@ def pose_info(session: RobotSession) -> PoseInfo | None:
 
 
 def navigation_result(
-    session: RobotSession, out: NavResult | PlanPreview, verb: str
+    session: RobotSession, out: NavResult | PlanPreview, verb: str, map_file: str | None = None
 ) -> CallToolResult:
     """Structured result plus one line for a person to read."""
     pose = pose_info(session)
@@ -223,6 +248,7 @@ def navigation_result(
         steps=out.steps,
         path_length_m=round(out.path_length_m, 2),
         pose=pose,
+        map_file=map_file,
     )
     walked = f"{out.steps} steps, {out.path_length_m:.1f} m walked"
     if out.found and obj is not None:

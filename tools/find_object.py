@@ -9,7 +9,15 @@ from mcp_types import CallToolResult, ToolAnnotations
 from pydantic import Field
 
 from ranger.navigator import MAX_QUERY_CHARS
-from tools._common import MOVES, NavigationResult, navigation_result, run_motion, session_of
+from tools._common import (
+    MOVES,
+    NavigationResult,
+    in_thread,
+    navigation_result,
+    run_motion,
+    save_map,
+    session_of,
+)
 
 DESCRIPTION = """Find an object by free-text description and drive the robot to it.
 
@@ -40,7 +48,8 @@ async def find_object(
     out = await run_motion(
         ctx, session, lambda on_event: session.find(query, max_steps, on_event), steps
     )
-    return navigation_result(session, out, "Found")
+    map_file = await in_thread(save_map, ctx, "find_object")
+    return navigation_result(session, out, "Found", map_file)
 
 
 def register(server: MCPServer[Any]) -> None:

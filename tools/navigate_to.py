@@ -9,7 +9,15 @@ from mcp_types import CallToolResult, ToolAnnotations
 from pydantic import BaseModel, Field
 
 from ranger.navigator import MAX_QUERY_CHARS
-from tools._common import MOVES, NavigationResult, navigation_result, run_motion, session_of
+from tools._common import (
+    MOVES,
+    NavigationResult,
+    in_thread,
+    navigation_result,
+    run_motion,
+    save_map,
+    session_of,
+)
 
 DESCRIPTION = """Drive the robot to something already on its map: an object id from
 list_objects, an object label (the best-matching mapped object), or a map point {x_m, y_m}
@@ -44,7 +52,8 @@ async def navigate_to(
     out = await run_motion(
         ctx, session, lambda on_event: session.go_to(goal, max_steps, on_event), steps
     )
-    return navigation_result(session, out, "Reached")
+    map_file = await in_thread(save_map, ctx, "navigate_to")
+    return navigation_result(session, out, "Reached", map_file)
 
 
 def register(server: MCPServer[Any]) -> None:
