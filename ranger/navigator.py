@@ -206,6 +206,7 @@ class Navigator:
         self.planner.reset()
         self.trajectory: list[Pose2D] = []
         self.last_frame: Frame | None = None
+        self.last_T_world_cam: np.ndarray | None = None
         self.steps = 0
         self._call_start = 0
         self._last_action: Action | None = None
@@ -224,6 +225,11 @@ class Navigator:
         self._cancel.set()
 
     @property
+    def goal_text(self) -> str | None:
+        """The free-text goal of the last find(), if any."""
+        return self._goal_text
+
+    @property
     def pose(self) -> Pose2D | None:
         return self.trajectory[-1] if self.trajectory else None
 
@@ -238,6 +244,7 @@ class Navigator:
     def _integrate(self, frame: Frame) -> None:
         self.last_frame = frame
         geo = self.geometry.track(frame, self._last_action)
+        self.last_T_world_cam = geo.T_world_cam
         if self.grids is None:
             self.grids = OccupancyGrids(
                 self.config.grid, (float(geo.T_world_cam[0, 3]), float(geo.T_world_cam[1, 3]))
@@ -350,6 +357,13 @@ class Navigator:
         best = float((self._vocab_emb @ goal_emb).max()) if len(self._vocab_emb) else 1.0
         return PlanContext(self.grids, objs, goal_emb, best, value.values(objs), reach, self.steps)
 
+    def goal_values(self) -> np.ndarray | None:
+        """(H, W) value map of the running (or last) find() goal; None when there is none."""
+        with self.lock:
+            if self._value is None:
+                return None
+            return self._value.values(list(self.objects))
+
     def value_map(self, query: str) -> np.ndarray | None:
         """(H, W) value map of a free-text goal over the current memory (NaN where unseen);
         None before the first frame. Read-only: the running goal's map is untouched."""
@@ -394,22 +408,32 @@ class Navigator:
 
     # -- the loop ----------------------------------------------------------------------------
 
-    def find(self, query: str, max_steps: int = 500) -> NavResult:
-        """Explore and approach until an object matching the free-text query is reached."""
+    def find(
+        self, query: str, max_steps: int = 500, cancel: threading.Event | None = None
+    ) -> NavResult:
+        """Explore and approach until an object matching the free-text query is reached.
+
+        cancel: a per-call event (set it from any thread to stop after the current step; if
+        it is already set, nothing moves); without one, cancel() stops the call."""
         query = _check_query(query)
         _check_steps(max_steps)
         self._goal_text = query
         goal_emb = self.embedder.embed_texts([query])[0]
-        return self._run(goal_emb, None, max_steps)
+        return self._run(goal_emb, None, max_steps, cancel)
 
-    def go_to(self, target: int | str | tuple[float, float], max_steps: int = 500) -> NavResult:
+    def go_to(
+        self,
+        target: int | str | tuple[float, float],
+        max_steps: int = 500,
+        cancel: threading.Event | None = None,
+    ) -> NavResult:
         """Go to a mapped object id, the best mapped object with a label, or a map point (x, y) m."""
         _check_steps(max_steps)
         if self.grids is None:
             self._observe()
         with self.lock:
             fixed = self.resolve_target(target)
-        return self._run(None, fixed, max_steps)
+        return self._run(None, fixed, max_steps, cancel)
 
     def resolve_target(self, target: int | str | tuple[float, float]) -> int | tuple[float, float]:
         """An object id or a point from what go_to accepts; ValueError when nothing matches."""
@@ -426,9 +450,15 @@ class Navigator:
         return objs[0].id
 
     def _run(
-        self, goal_emb: np.ndarray | None, fixed: int | tuple[float, float] | None, max_steps: int
+        self,
+        goal_emb: np.ndarray | None,
+        fixed: int | tuple[float, float] | None,
+        max_steps: int,
+        cancel: threading.Event | None = None,
     ) -> NavResult:
-        self._cancel.clear()
+        if cancel is None:
+            self._cancel.clear()
+            cancel = self._cancel
         if self.grids is None:
             self._observe()
         assert self.grids is not None
@@ -441,7 +471,7 @@ class Navigator:
         chosen: MappedObject | None = None
         reason = StopReason.STEP_LIMIT
         while self.steps - start < max_steps:
-            if self._cancel.is_set():
+            if cancel.is_set():
                 reason = StopReason.CANCELLED
                 break
             t0 = time.perf_counter()

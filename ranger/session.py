@@ -113,6 +113,7 @@ class RobotSession:
         self.limits = limits or SafetyLimits()
         self._motion = threading.Lock()
         self._running: str | None = None
+        self._cancel: threading.Event | None = None
         self._calls = 0
         self._listener: Callable[[StepEvent], None] | None = None
         navigator.subscribe(self._forward)
@@ -125,20 +126,27 @@ class RobotSession:
     # -- motion ------------------------------------------------------------------------------
     @contextmanager
     def _motion_call(
-        self, name: str, on_event: Callable[[StepEvent], None] | None
-    ) -> Iterator[None]:
+        self,
+        name: str,
+        on_event: Callable[[StepEvent], None] | None,
+        cancel: threading.Event | None = None,
+    ) -> Iterator[threading.Event]:
         if not self._motion.acquire(blocking=False):
+            running = self._running or "another motion call"
             raise BusyError(
-                f"{self._running} is still running; wait for it or call stop first "
+                f"{running} is still running; wait for it or call stop first "
                 "(one motion call at a time)"
             )
         try:
+            event = cancel or threading.Event()
+            self._cancel = event
             self._running = name
             self._listener = on_event
-            yield
+            yield event
         finally:
             self._listener = None
             self._running = None
+            self._cancel = None
             self._motion.release()
 
     def _check_steps(self, max_steps: int | None) -> int:
@@ -162,33 +170,38 @@ class RobotSession:
         query: str,
         max_steps: int | None = None,
         on_event: Callable[[StepEvent], None] | None = None,
+        cancel: threading.Event | None = None,
     ) -> NavResult | PlanPreview:
-        """Explore and approach until the query is found (a PlanPreview in dry-run mode)."""
+        """Explore and approach until the query is found (a PlanPreview in dry-run mode).
+
+        cancel: this call's own stop event; once set (before or during the call) no further
+        action is taken."""
         query = check_query(query)
         steps = self._check_steps(max_steps)
-        with self._motion_call(f"find_object({query!r})", on_event):
+        with self._motion_call(f"find_object({query!r})", on_event, cancel) as stop:
             if self.limits.dry_run:
                 return self.navigator.preview(query=query)
             self._count_call()
-            return self.navigator.find(query, steps)
+            return self.navigator.find(query, steps, stop)
 
     def go_to(
         self,
         target: Target,
         max_steps: int | None = None,
         on_event: Callable[[StepEvent], None] | None = None,
+        cancel: threading.Event | None = None,
     ) -> NavResult | PlanPreview:
         """Go to an object id, a label or a map point (a PlanPreview in dry-run mode)."""
         steps = self._check_steps(max_steps)
         if isinstance(target, str):
             target = check_query(target)
-        with self._motion_call(f"navigate_to({target!r})", on_event):
+        with self._motion_call(f"navigate_to({target!r})", on_event, cancel) as stop:
             self._check_target(target)
             if self.limits.dry_run:
                 return self.navigator.preview(target=target)
             self._count_call()
             try:
-                return self.navigator.go_to(target, steps)
+                return self.navigator.go_to(target, steps, stop)
             except ValueError as err:
                 raise SessionError(str(err)) from None
 
@@ -215,14 +228,15 @@ class RobotSession:
         if not (math.isfinite(x_m) and math.isfinite(y_m)):
             raise SessionError(f"the point ({x_m}, {y_m}) is not a finite position")
         if g is None:
-            raise SessionError("nothing is mapped yet; call find_object or get_status first")
-        x0, x1, y0, y1 = crop_bounds_m(g)
-        if not (x0 <= x_m <= x1 and y0 <= y_m <= y1):
-            raise SessionError(
-                f"the point ({x_m:.2f}, {y_m:.2f}) m is outside the mapped area "
-                f"(x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f})"
-            )
+            raise SessionError("nothing is mapped yet; call find_object to explore first")
         r, c = g.to_cell(x_m, y_m)
+        h, w = g.shape
+        if not (0 <= r < h and 0 <= c < w) or not (g.explored[r, c] or g.known_free[r, c]):
+            x0, x1, y0, y1 = crop_bounds_m(g)
+            raise SessionError(
+                f"the point ({x_m:.2f}, {y_m:.2f}) m is outside the mapped area (map images "
+                f"span x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f}; see get_value_map)"
+            )
         radius = self.navigator.config.local.radius_m
         if g.obstacle[r, c] or g.clearance_m()[r, c] < radius:
             raise SessionError(
@@ -232,16 +246,25 @@ class RobotSession:
 
     def stop(self) -> str | None:
         """Stop the running motion call after its current step; returns its name, if any."""
-        running = self._running
-        if running is not None:
-            self.navigator.cancel()
+        running, cancel = self._running, self._cancel
+        if cancel is not None:
+            cancel.set()
         return running
+
+    def shutdown(self, timeout_s: float | None = None) -> bool:
+        """Stop any motion call and wait until the robot is idle; False on timeout."""
+        self.stop()
+        if not self._motion.acquire(timeout=-1 if timeout_s is None else timeout_s):
+            return False
+        self._motion.release()
+        return True
 
     # -- read-only ---------------------------------------------------------------------------
     def objects(
         self, query: str | None = None, min_confidence: float = 0.0, limit: int = 20
-    ) -> list[ObjectReport]:
-        """Mapped objects, by similarity to the query when given, else by confidence."""
+    ) -> tuple[list[ObjectReport], int]:
+        """Mapped objects, by similarity to the query when given, else by confidence, and
+        how many objects are mapped in all (one snapshot)."""
         if not 0.0 <= min_confidence <= 1.0:
             raise SessionError(f"min_confidence must be within 0..1, got {min_confidence}")
         if limit < 1:
@@ -250,6 +273,7 @@ class RobotSession:
         emb = nav.embedder.embed_texts([check_query(query)])[0] if query is not None else None
         with nav.lock:
             pose = nav.pose
+            total = len(nav.objects)
             out = []
             for o in nav.objects:
                 if o.confidence < min_confidence:
@@ -277,7 +301,7 @@ class RobotSession:
             out.sort(key=lambda r: (-(r.similarity or 0.0), -r.confidence))
         else:
             out.sort(key=lambda r: (-r.confidence, r.id))
-        return out[:limit]
+        return out[:limit], total
 
     def value_map(self, query: str, top_k: int = 5) -> ValueMapReport:
         """The value map of a free-text goal over what is mapped now (nothing moves)."""
@@ -332,11 +356,14 @@ class RobotSession:
             raise SessionError(f"max_side_px must be within 16..1024, got {max_side_px}")
         frame = self.navigator.last_frame
         if frame is None:
-            if self._running is not None:
-                raise SessionError("no frame yet; the running call has not observed")
-            # no motion is running: looking does not move the robot
-            with self._motion_call("get_observation", None):
+            # nothing has looked yet; looking does not move the robot, but it must not race a
+            # motion call that is starting
+            if not self._motion.acquire(blocking=False):
+                raise SessionError("no camera frame yet; a motion call is starting, try again")
+            try:
                 frame = self.navigator.env.observe()
+            finally:
+                self._motion.release()
         jpeg = encode_jpeg(frame.rgb, max_side_px)
         scale = min(1.0, max_side_px / max(frame.height, frame.width))
         return jpeg, max(1, int(frame.width * scale)), max(1, int(frame.height * scale))

@@ -68,8 +68,13 @@ def build_server(
         try:
             yield AppState(session, settings.output_dir)
         finally:
-            if session.stop() is not None:
-                log.info("server shutting down: robot stopped")
+            running = session.stop()
+            if running is not None:
+                log.info("server shutting down: stopping %s", running)
+            with anyio.CancelScope(shield=True):
+                await anyio.to_thread.run_sync(session.shutdown)
+            if running is not None:
+                log.info("robot stopped")
 
     server: MCPServer[AppState] = MCPServer(
         "ranger",

@@ -6,11 +6,13 @@ import logging
 import sys
 import warnings
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
 from server.settings import ServerSettings, Transport
+
+LogLevel = Literal["DEBUG", "INFO", "WARNING", "ERROR"]
 
 
 def serve(
@@ -23,7 +25,9 @@ def serve(
     port: Annotated[int | None, typer.Option(help="HTTP port.")] = None,
     token: Annotated[
         str | None,
-        typer.Option(help="Bearer token HTTP clients must send (or RANGER_TOKEN)."),
+        typer.Option(
+            help="Bearer token HTTP clients must send; prefer RANGER_TOKEN (a flag shows in ps)."
+        ),
     ] = None,
     scene_seed: Annotated[int | None, typer.Option(help="Generated apartment seed.")] = None,
     rooms: Annotated[int | None, typer.Option(help="Rooms of the generated apartment.")] = None,
@@ -40,12 +44,12 @@ def serve(
         bool | None, typer.Option("--dry-run/--no-dry-run", help="Motion tools only plan.")
     ] = None,
     output_dir: Annotated[Path | None, typer.Option(help="Folder for server outputs.")] = None,
-    log_level: Annotated[str, typer.Option(help="Log level (logs go to stderr).")] = "INFO",
+    log_level: Annotated[LogLevel, typer.Option(help="Log level (logs go to stderr).")] = "INFO",
 ) -> None:
     """Serve the robot's tools over MCP. Every flag can also come from RANGER_<FLAG>."""
     # stdout belongs to the protocol on stdio: every log line goes to stderr
     logging.basicConfig(
-        stream=sys.stderr, level=log_level.upper(), format="%(asctime)s %(name)s %(message)s"
+        stream=sys.stderr, level=log_level, format="%(asctime)s %(name)s %(message)s"
     )
     warnings.filterwarnings("ignore", message=".*TBB threading layer.*")
     try:

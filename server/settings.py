@@ -44,6 +44,8 @@ class ServerSettings:
     def __post_init__(self) -> None:
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.max_motion_calls is not None and self.max_motion_calls < 0:
+            raise ValueError(f"max_motion_calls must be >= 0, got {self.max_motion_calls}")
         if self.width < 32 or self.height < 32:
             raise ValueError(f"camera {self.width}x{self.height} is too small (>= 32x32)")
         if not 0 < self.port < 65536:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import base64
 import math
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from ranger.envs.sim.agent import AgentState
 from ranger.envs.sim.config import CameraConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.views import look_at_object
+from ranger.navigator import NavResult, StopReason
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import build_sim_navigator, get_preset
 from ranger.session import RobotSession, SafetyLimits
@@ -185,16 +187,24 @@ async def test_bad_input_is_refused_and_moves_nothing(factory: Factory) -> None:
             ("find_object", {"query": "bed", "max_steps": -3}, "greater than or equal to 1"),
             ("find_object", {"query": "bed", "max_steps": 10**9}, "over this server's limit"),
             ("find_object", {"query": 42}, "valid string"),
-            ("find_object", {}, "query"),
+            ("find_object", {}, "Field required"),
+            ("navigate_to", {"target": True}, "target"),
             ("navigate_to", {"target": 999}, "no mapped object has id 999"),
             ("navigate_to", {"target": "spaceship"}, "no mapped object matches"),
             ("navigate_to", {"target": {"x_m": 500.0, "y_m": 0.0}}, "outside the mapped area"),
-            ("navigate_to", {"target": {"x_m": "a", "y_m": 0}}, "target"),
+            ("navigate_to", {"target": {"x_m": "a", "y_m": 0}}, "valid number"),
             ("list_objects", {"limit": 0}, "greater than or equal to 1"),
             ("list_objects", {"min_confidence": 2}, "less than or equal to 1"),
             ("get_value_map", {"query": ""}, "at least 1 character"),
             ("get_observation", {"max_side_px": 5}, "greater than or equal to 16"),
         ]
+        # inside the map images' extent but never observed
+        meta = (await c.call_tool("get_value_map", {"query": "bed"})).structured_content
+        assert meta is not None
+        x0, _, y0, _ = meta["bounds_m"]
+        bad.append(
+            ("navigate_to", {"target": {"x_m": x0 + 0.1, "y_m": y0 + 0.1}}, "outside the mapped")
+        )
         for tool, args, message in bad:
             r = await c.call_tool(tool, args)
             assert r.is_error, (tool, args)
@@ -223,8 +233,10 @@ async def test_point_inside_a_wall_is_refused(world: SimWorld, text: MiniLMTextE
 async def test_cancel_stops_the_robot_and_the_next_call_works(factory: Factory) -> None:
     async with _client(factory) as c:
         first = anyio.Event()
+        seen: list[float] = []
 
         async def on_progress(p: float, total: float | None, msg: str | None) -> None:
+            seen.append(p)
             if p >= 3:
                 first.set()
 
@@ -242,7 +254,8 @@ async def test_cancel_stops_the_robot_and_the_next_call_works(factory: Factory) 
             with anyio.fail_after(60):
                 await first.wait()
             scope.cancel()
-        # the server has wound the call down: no further action
+            at_cancel = seen[-1]
+        # the server has wound the call down promptly: at most the action in flight follows
         with anyio.fail_after(30):
             while True:
                 st = (await c.call_tool("get_status", {})).structured_content
@@ -251,12 +264,28 @@ async def test_cancel_stops_the_robot_and_the_next_call_works(factory: Factory) 
                     break
                 await anyio.sleep(0.05)
         steps = st["steps_total"]
-        assert 3 <= steps < 400
+        assert at_cancel <= steps <= at_cancel + 3
         await anyio.sleep(0.5)
         assert await _steps(c) == steps
         r = await c.call_tool("find_object", {"query": "bed", "max_steps": 5})
         assert not r.is_error and 1 <= r.structured_content["steps"] <= 5  # type: ignore[index]
         assert await _steps(c) > steps
+
+
+def test_a_call_cancelled_before_it_starts_does_not_move(
+    world: SimWorld, text: MiniLMTextEncoder
+) -> None:
+    """Regression: a cancel that arrived before the navigator's loop began was cleared."""
+    env = SimEnv(world, seed=0)
+    env.reset(_bed_start(world))
+    session = RobotSession(build_sim_navigator(get_preset("privileged"), env, text))
+    stop = threading.Event()
+    stop.set()
+    res = session.find("bed", 50, cancel=stop)
+    assert isinstance(res, NavResult)
+    assert res.reason == StopReason.CANCELLED and res.steps == 0
+    assert session.status().steps_total == 0
+    assert session.shutdown(timeout_s=5.0)
 
 
 async def test_one_motion_call_at_a_time_and_stop(factory: Factory) -> None:
@@ -283,8 +312,13 @@ async def test_one_motion_call_at_a_time_and_stop(factory: Factory) -> None:
             r = await c.call_tool("navigate_to", {"target": {"x_m": 0.0, "y_m": 0.0}})
             assert r.is_error and "find_object('refrigerator') is still running" in _text(r)
             # read-only tools answer meanwhile
-            r = await c.call_tool("list_objects", {})
-            assert not r.is_error
+            for tool, args in (
+                ("list_objects", {}),
+                ("get_value_map", {"query": "fridge"}),
+                ("get_observation", {}),
+            ):
+                r = await c.call_tool(tool, args)
+                assert not r.is_error, (tool, _text(r))
             r = await c.call_tool("get_status", {})
             assert r.structured_content["running"] == "find_object('refrigerator')"  # type: ignore[index]
             r = await c.call_tool("stop", {})
@@ -295,15 +329,26 @@ async def test_one_motion_call_at_a_time_and_stop(factory: Factory) -> None:
         assert r.structured_content == {"stopped": None} and "Nothing" in _text(r)
 
 
-async def test_dry_run_plans_without_moving(factory: Factory) -> None:
-    async with _client(factory, dry_run=True) as c:
+async def test_dry_run_plans_without_moving(factory: Factory, tmp_path: Path) -> None:
+    async with _client(factory, tmp_path, dry_run=True) as c:
         r = await c.call_tool("find_object", {"query": "bed"})
         res = r.structured_content
         assert not r.is_error and res is not None
         assert res["dry_run"] is True and res["steps"] == 0 and res["stop_reason"] == "dry_run"
         assert res["plan"]["mode"] in ("explore", "goal", "verify")
         assert "did not move" in _text(r)
-        assert await _steps(c) == 0
+        before = (await c.call_tool("get_status", {})).structured_content
+        assert before is not None and before["steps_total"] == 0
+        yaw = math.radians(before["pose"]["yaw_deg"])  # a point just ahead, in view
+        x = round(before["pose"]["x_m"] + 0.5 * math.cos(yaw), 2)
+        y = round(before["pose"]["y_m"] + 0.5 * math.sin(yaw), 2)
+        r = await c.call_tool("navigate_to", {"target": {"x_m": x, "y_m": y}})
+        res = r.structured_content
+        assert not r.is_error and res is not None and res["dry_run"] is True, _text(r)
+        assert res["plan"]["mode"] == "navigate" and res["plan"]["target_xy_m"] == [x, y]
+        after = (await c.call_tool("get_status", {})).structured_content
+        assert after == before  # looked once for the first plan; nothing moved since
+    assert list(tmp_path.iterdir()) == []  # dry runs leave no map files
 
 
 async def test_motion_call_cap(factory: Factory) -> None:

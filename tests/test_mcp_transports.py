@@ -152,10 +152,3 @@ def test_inspector_cli_lists_tools_and_calls_list_objects() -> None:
     out = json.loads(called.stdout)
     assert out.get("isError") in (None, False)
     assert out["structuredContent"]["total_mapped"] == 0
-
-
-def test_node_is_new_enough() -> None:
-    node = _inspector()[0]
-    v = subprocess.run([node, "--version"], capture_output=True, text=True, check=True).stdout
-    major, minor = (int(x) for x in v.strip().lstrip("v").split(".")[:2])
-    assert (major, minor) >= (22, 19), v

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import queue
 import threading
@@ -21,6 +22,7 @@ from ranger.navigator import NavResult, PlanPreview, StepEvent
 from ranger.session import ObjectReport, RobotSession, SessionError
 
 R = TypeVar("R")
+log = logging.getLogger("ranger.server")
 
 READ_ONLY = {"read_only_hint": True, "destructive_hint": False, "open_world_hint": False}
 MOVES = {"read_only_hint": False, "destructive_hint": False, "idempotent_hint": False}
@@ -35,11 +37,21 @@ class AppState:
     output_dir: Path | None = None
 
 
-def save_map(ctx: Context[Any], tool: str) -> str | None:
-    """Write the navigation map after a motion call (atomically); returns the file's path."""
+def save_map(ctx: Context[Any], tool: str, out: object) -> str | None:
+    """Write the navigation map after a motion call (atomically); returns the file's path.
+    Dry runs write nothing; a disk error is logged, never allowed to lose the result."""
     state = ctx.request_context.lifespan_context
-    if not isinstance(state, AppState) or state.output_dir is None:
+    if not isinstance(state, AppState) or state.output_dir is None or isinstance(out, PlanPreview):
         return None
+    try:
+        return _write_map(state, tool)
+    except OSError as err:
+        log.warning("could not save the map to %s: %s", state.output_dir, err)
+        return None
+
+
+def _write_map(state: AppState, tool: str) -> str | None:
+    assert state.output_dir is not None
     png = state.session.nav_map_png()
     if png is None:
         return None
@@ -72,49 +84,59 @@ async def in_thread(fn: Callable[..., R], *args: Any) -> R:
 
 async def run_motion(
     ctx: Context[Any],
-    session: RobotSession,
-    start: Callable[[Callable[[StepEvent], None]], R],
+    start: Callable[[Callable[[StepEvent], None], threading.Event], R],
     max_steps: int,
 ) -> R:
     """Run a motion call in a worker thread, forward progress, and stop it when cancelled.
 
-    Cancellation (the client's notifications/cancelled, or the server shutting down) stops
-    the navigator after its current step and waits for it, so that no action is sent after
-    this returns; the map built so far is kept."""
+    The call gets its own stop event. Cancellation (the client's notifications/cancelled,
+    or the server shutting down) sets it and then waits, however long the current action
+    takes, until the worker has returned: no action is sent after this returns, and the map
+    built so far is kept."""
     events: queue.SimpleQueue[StepEvent] = queue.SimpleQueue()
+    stop = threading.Event()
     done = threading.Event()
     box: dict[str, Any] = {}
 
     def work() -> None:
         try:
-            box["result"] = start(events.put)
+            box["result"] = start(events.put, stop)
         except BaseException as err:
             box["error"] = err
         finally:
             done.set()
 
+    async def forward_progress() -> None:
+        last = None
+        while True:
+            try:
+                last = events.get_nowait()
+            except queue.Empty:
+                break
+        if last is not None:
+            await ctx.report_progress(last.step_in_call, max_steps, progress_message(last))
+
     threading.Thread(target=work, name="ranger-motion", daemon=True).start()
     try:
         while not done.is_set():
             await anyio.sleep(0.05)
-            last = None
-            while True:
-                try:
-                    last = events.get_nowait()
-                except queue.Empty:
-                    break
-            if last is not None:
-                await ctx.report_progress(last.step_in_call, max_steps, progress_message(last))
+            await forward_progress()
+        await forward_progress()
     except BaseException:
-        session.stop()
+        stop.set()
         with anyio.CancelScope(shield=True):
-            await anyio.to_thread.run_sync(done.wait, 60.0)
+            while not await anyio.to_thread.run_sync(done.wait, 30.0):
+                log.warning("waiting for the current action to finish before stopping")
         raise
     if "error" in box:
         err = box["error"]
         if isinstance(err, SessionError):
             raise ToolError(str(err)) from None
-        raise err
+        log.error("motion call failed", exc_info=err)
+        raise ToolError(
+            f"the robot stopped: {type(err).__name__}: {err} (the map so far is kept; "
+            "get_status shows where it is)"
+        ) from None
     return box["result"]
 
 
@@ -226,7 +248,12 @@ def navigation_result(
             plan=plan,
         )
         dist = f", {out.distance_m:.1f} m away" if out.distance_m is not None else ""
-        text = f"Dry run (the robot did not move): would head for {out.target} ({out.mode}){dist}."
+        if out.mode == "none":
+            text = "Dry run (the robot did not move): nothing reachable to head for."
+        else:
+            text = (
+                f"Dry run (the robot did not move): would head for {out.target} ({out.mode}){dist}."
+            )
         return _result(res, text)
     obj = None
     if out.object is not None:

@@ -46,9 +46,9 @@ async def find_object(
     session = session_of(ctx)
     steps = max_steps or session.limits.max_steps_per_call
     out = await run_motion(
-        ctx, session, lambda on_event: session.find(query, max_steps, on_event), steps
+        ctx, lambda on_event, stop: session.find(query, max_steps, on_event, stop), steps
     )
-    map_file = await in_thread(save_map, ctx, "find_object")
+    map_file = await in_thread(save_map, ctx, "find_object", out)
     return navigation_result(session, out, "Found", map_file)
 
 

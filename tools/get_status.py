@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any
 
 from mcp.server.mcpserver import Context, MCPServer
 from mcp_types import CallToolResult, ToolAnnotations
 from pydantic import BaseModel, Field
 
-from tools._common import READ_ONLY, PoseInfo, in_thread, pose_info, session_of, structured
+from tools._common import READ_ONLY, PoseInfo, in_thread, session_of, structured
 
 DESCRIPTION = """Where the robot is and what it knows (read-only): pose, actions taken,
 mapped floor area, objects and keyframes in memory, the motion call running (if any) and the
@@ -32,7 +33,9 @@ async def get_status(ctx: Context[Any]) -> Annotated[CallToolResult, StatusInfo]
     session = session_of(ctx)
     st = await in_thread(session.status)
     info = StatusInfo(
-        pose=pose_info(session),
+        pose=None
+        if st.pose is None
+        else PoseInfo(x_m=st.pose[0], y_m=st.pose[1], yaw_deg=round(math.degrees(st.pose[2]), 1)),
         steps_total=st.steps_total,
         mapped_area_m2=st.mapped_area_m2,
         objects=st.objects,

@@ -38,8 +38,7 @@ async def list_objects(
     limit: Annotated[int, Field(description="Most objects returned.", ge=1, le=500)] = 20,
 ) -> Annotated[CallToolResult, ObjectList]:
     session = session_of(ctx)
-    reports = await in_thread(session.objects, query, min_confidence, limit)
-    total = len(session.navigator.objects)
+    reports, total = await in_thread(session.objects, query, min_confidence, limit)
     out = ObjectList(objects=[ObjectInfo.of(r) for r in reports], total_mapped=total, query=query)
     if not reports:
         text = "Nothing mapped yet." if total == 0 else "No mapped object passes the filter."

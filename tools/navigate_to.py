@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from mcp.server.mcpserver import Context, MCPServer
 from mcp_types import CallToolResult, ToolAnnotations
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, StrictInt
 
 from ranger.navigator import MAX_QUERY_CHARS
 from tools._common import (
@@ -35,7 +35,7 @@ class MapPoint(BaseModel):
 
 async def navigate_to(
     target: Annotated[
-        int | Annotated[str, Field(min_length=1, max_length=MAX_QUERY_CHARS)] | MapPoint,
+        StrictInt | Annotated[str, Field(min_length=1, max_length=MAX_QUERY_CHARS)] | MapPoint,
         Field(description="Object id (integer), object label (text) or a map point {x_m, y_m}."),
     ],
     ctx: Context[Any],
@@ -50,9 +50,9 @@ async def navigate_to(
     )
     steps = max_steps or session.limits.max_steps_per_call
     out = await run_motion(
-        ctx, session, lambda on_event: session.go_to(goal, max_steps, on_event), steps
+        ctx, lambda on_event, stop: session.go_to(goal, max_steps, on_event, stop), steps
     )
-    map_file = await in_thread(save_map, ctx, "navigate_to")
+    map_file = await in_thread(save_map, ctx, "navigate_to", out)
     return navigation_result(session, out, "Reached", map_file)
 
 

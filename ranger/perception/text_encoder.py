@@ -7,6 +7,7 @@ at run time. In the simulator this model stands in for CLIP's text tower: the si
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -40,10 +41,15 @@ class MiniLMTextEncoder:
         self._model = AutoModel.from_pretrained(path, local_files_only=True).to(device).eval()
         self._device = device
         self._cache: dict[str, np.ndarray] = {}
+        self._lock = threading.Lock()
         self.dim = int(self._model.config.hidden_size)
 
     def encode(self, texts: Sequence[str]) -> np.ndarray:
-        """(N, dim) float32 unit vectors."""
+        """(N, dim) float32 unit vectors (thread-safe: the tokenizer and cache are shared)."""
+        with self._lock:
+            return self._encode(texts)
+
+    def _encode(self, texts: Sequence[str]) -> np.ndarray:
         todo = [t for t in dict.fromkeys(texts) if t not in self._cache]
         if todo:
             with torch.no_grad():
