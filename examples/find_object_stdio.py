@@ -45,6 +45,8 @@ async def main(args: argparse.Namespace) -> int:
             str(args.max_steps),
             "--log-level",
             "WARNING",
+            "--rerun",
+            args.rerun,
         ],
         cwd=Path(__file__).resolve().parents[1],
     )
@@ -92,5 +94,8 @@ if __name__ == "__main__":
     p.add_argument("--scene-seed", type=int, default=0, help="generated apartment")
     p.add_argument("--start-seed", type=int, default=0, help="random start pose")
     p.add_argument("--max-steps", type=int, default=500, help="step limit (Habitat: 500)")
+    p.add_argument(
+        "--rerun", default="off", help="server's rerun recording: off, save:PATH.rrd, spawn"
+    )
     p.add_argument("--out", type=Path, default=Path("out/example"), help="image folder")
     sys.exit(anyio.run(main, p.parse_args()))

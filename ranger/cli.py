@@ -45,6 +45,15 @@ def _main() -> None:
     warnings.filterwarnings("ignore", message=".*TBB threading layer.*")
 
 
+RerunOpt = Annotated[
+    str,
+    typer.Option(
+        help="Rerun recording: off, save:PATH.rrd (eval: save:DIR, one file per episode), "
+        "spawn (a local viewer) or connect:ADDR."
+    ),
+]
+
+
 def _fail(msg: str) -> typer.Exit:
     typer.secho(f"error: {msg}", err=True, fg=typer.colors.RED)
     return typer.Exit(2)
@@ -289,6 +298,7 @@ def demo(
     query: Annotated[str, typer.Option(help="What to find (free text).")] = "toilet",
     preset: Annotated[str, typer.Option(help="Navigation preset.")] = "privileged",
     max_steps: Annotated[int, typer.Option(help="Step limit (Habitat default 500).")] = 500,
+    rerun: RerunOpt = "off",
 ) -> None:
     """Build an apartment, show what the robot sees, then let it find something."""
     from ranger.envs.sim.categories import OBJECTNAV_CATEGORIES
@@ -300,9 +310,11 @@ def demo(
     from ranger.perception.text_encoder import MiniLMTextEncoder
     from ranger.presets import build_sim_navigator, get_preset
     from ranger.viz.maps import render_nav_map, render_value_map
+    from ranger.viz.rerun_log import RerunLogger, RerunTarget
 
     try:
         nav_preset = get_preset(preset)
+        rerun_target = RerunTarget.parse(rerun)
     except ValueError as err:
         raise _fail(str(err)) from None
     world = _world(seed, rooms, None)
@@ -344,18 +356,23 @@ def demo(
             )
 
     nav.subscribe(show)
-    res = nav.find(query, max_steps)
+    logger = (
+        RerunLogger(rerun_target, f"demo-seed{seed}").attach(nav) if rerun_target.enabled else None
+    )
+    try:
+        res = nav.find(query, max_steps)
+    finally:
+        if logger is not None:
+            logger.close()
     assert nav.grids is not None
     _write_png(
         out / "map.png",
         render_topdown(sc, world.navgrid, trajectory_xy=[(p.x_m, p.y_m) for p in nav.trajectory]),
     )
     _write_png(out / "nav_map.png", render_nav_map(nav.grids, nav.trajectory, list(nav.objects)))
-    if nav._value is not None:
-        _write_png(
-            out / "value_map.png",
-            render_value_map(nav.grids, nav._value.values(list(nav.objects)), nav.trajectory),
-        )
+    values = nav.goal_values()
+    if values is not None:
+        _write_png(out / "value_map.png", render_value_map(nav.grids, values, nav.trajectory))
     where = f" at {tuple(round(v, 2) for v in res.object.position)}" if res.object else ""
     typer.echo(
         f"result: found={res.found} ({res.reason.value}) {res.object.label if res.object else ''}{where}, {res.steps} steps, {res.path_length_m:.1f} m walked"
@@ -389,6 +406,7 @@ def eval_cmd(
         Path | None,
         typer.Option("--json", help="Write the report (with one record per episode) here."),
     ] = None,
+    rerun: RerunOpt = "off",
 ) -> None:
     """Run a preset on a seeded ObjectNav episode set and print SR, SPL, SoftSPL, DTG, timings."""
     from tqdm import tqdm
@@ -396,7 +414,18 @@ def eval_cmd(
     from ranger.eval.runner import EpisodeRecord, EvalConfig, format_table, run_eval
 
     try:
-        cfg = EvalConfig(preset, scenes, episodes_per_scene, seed, max_steps, width, height)
+        from ranger.viz.rerun_log import RerunTarget
+
+        cfg = EvalConfig(
+            preset,
+            scenes,
+            episodes_per_scene,
+            seed,
+            max_steps,
+            width,
+            height,
+            RerunTarget.parse(rerun),
+        )
         bar = tqdm(total=scenes * episodes_per_scene, desc=preset, unit="ep", file=sys.stderr)
 
         def progress(rec: EpisodeRecord, done: int, total: int) -> None:

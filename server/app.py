@@ -32,6 +32,7 @@ def build_session(settings: ServerSettings) -> RobotSession:
     from ranger.envs.sim.scene_io import load_scene
     from ranger.perception.text_encoder import MiniLMTextEncoder
     from ranger.presets import build_sim_navigator, get_preset
+    from ranger.viz.rerun_log import RerunLogger, RerunTarget
 
     preset = get_preset(settings.preset)
     scene = (
@@ -44,6 +45,10 @@ def build_session(settings: ServerSettings) -> RobotSession:
     env.reset()
     nav = build_sim_navigator(preset, env, MiniLMTextEncoder(), seed=settings.start_seed)
     limits = SafetyLimits(settings.max_steps, settings.max_motion_calls, settings.dry_run)
+    target = RerunTarget.parse(settings.rerun)
+    if target.enabled:
+        # the subscription keeps the logger alive; rerun flushes it when the process exits
+        RerunLogger(target, "ranger-server").attach(nav)
     log.info(
         "robot ready: scene %s (%d rooms), preset %s, limits %s",
         scene.name,

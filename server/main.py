@@ -44,6 +44,10 @@ def serve(
         bool | None, typer.Option("--dry-run/--no-dry-run", help="Motion tools only plan.")
     ] = None,
     output_dir: Annotated[Path | None, typer.Option(help="Folder for server outputs.")] = None,
+    rerun: Annotated[
+        str | None,
+        typer.Option(help="Rerun recording: off (default), save:PATH.rrd, spawn, connect:ADDR."),
+    ] = None,
     log_level: Annotated[LogLevel, typer.Option(help="Log level (logs go to stderr).")] = "INFO",
 ) -> None:
     """Serve the robot's tools over MCP. Every flag can also come from RANGER_<FLAG>."""
@@ -69,6 +73,7 @@ def serve(
             max_motion_calls=max_motion_calls,
             dry_run=dry_run,
             output_dir=output_dir,
+            rerun=rerun,
         )
         from ranger.presets import get_preset
 

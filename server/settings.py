@@ -22,7 +22,8 @@ class ServerSettings:
     Environment: the built-in simulator on a generated apartment (scene_seed, rooms) or a
     scene file; width / height: camera pixels; start_seed: the robot's random start pose.
     Limits: max_steps (per motion call), max_motion_calls, dry_run. output_dir: where each
-    motion call leaves a PNG of the map (None: nowhere). Transport: stdio, or
+    motion call leaves a PNG of the map (None: nowhere). rerun: off, save:PATH.rrd, spawn or
+    connect:ADDR (a recording of everything the navigator does). Transport: stdio, or
     streamable HTTP on host:port (loopback unless a bearer token is set)."""
 
     scene_seed: int = 0
@@ -36,6 +37,7 @@ class ServerSettings:
     max_motion_calls: int | None = None
     dry_run: bool = False
     output_dir: Path | None = Path("out/server")
+    rerun: str = "off"
     transport: Transport = Transport.STDIO
     host: str = "127.0.0.1"
     port: int = 8765
@@ -48,6 +50,9 @@ class ServerSettings:
             raise ValueError(f"max_motion_calls must be >= 0, got {self.max_motion_calls}")
         if self.width < 32 or self.height < 32:
             raise ValueError(f"camera {self.width}x{self.height} is too small (>= 32x32)")
+        from ranger.viz.rerun_log import RerunTarget
+
+        RerunTarget.parse(self.rerun)
         if not 0 < self.port < 65536:
             raise ValueError(f"port {self.port} is not a TCP port")
         if self.transport == Transport.HTTP and not is_loopback(self.host) and not self.token:

@@ -17,6 +17,7 @@ import httpx2
 import pytest
 from mcp import Client, StdioServerParameters
 from mcp.client.streamable_http import streamable_http_client
+from rerun.chunk import RrdReader
 
 ROOT = Path(__file__).resolve().parents[1]
 HTTP_ARGS = ["--transport", "http", "--port"]
@@ -36,19 +37,25 @@ def _free_port() -> int:
 
 @pytest.mark.anyio
 async def test_stdio_subprocess(tmp_path: Path) -> None:
+    rrd = tmp_path / "server.rrd"
     args = ["-m", "server", *SMALL, "--max-steps", "30", "--output-dir", str(tmp_path)]
+    args += ["--rerun", f"save:{rrd}"]
     params = StdioServerParameters(command=sys.executable, args=args, cwd=ROOT)
     async with Client(params) as c:
         names = {t.name for t in (await c.list_tools()).tools}
         assert {"find_object", "list_objects", "get_value_map", "stop"} <= names
         r = await c.call_tool("find_object", {"query": "sofa", "max_steps": 12})
         assert not r.is_error and r.structured_content is not None
-        assert r.structured_content["steps"] <= 12
+        steps = r.structured_content["steps"]
+        assert 1 <= steps <= 12
         r = await c.call_tool("list_objects", {})
         assert not r.is_error
         r = await c.call_tool("find_object", {"query": "sofa", "max_steps": 31})
         assert r.is_error and "limit of 30" in " ".join(getattr(b, "text", "") for b in r.content)
     assert len(list(tmp_path.glob("find_object_*.png"))) == 1
+    # the server's recording holds every step of the call
+    status = [c for c in RrdReader(rrd).stream() if c.entity_path == "/status"]
+    assert sum(c.num_rows for c in status) == steps
 
 
 @pytest.fixture

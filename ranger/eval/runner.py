@@ -10,7 +10,7 @@ from __future__ import annotations
 import resource
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -24,11 +24,13 @@ from ranger.eval.metrics import episode_metrics
 from ranger.navigator import StopReason
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import build_sim_navigator, get_preset
+from ranger.viz.rerun_log import RerunLogger, RerunTarget
 
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """What to run: preset name, scene / episode counts, seed, step limit, camera size."""
+    """What to run: preset name, scene / episode counts, seed, step limit, camera size, and
+    where rerun recordings go (one per episode, with ground-truth overlays)."""
 
     preset: str
     scenes: int = 10
@@ -37,6 +39,7 @@ class EvalConfig:
     max_steps: int = 300
     width: int = 640
     height: int = 480
+    rerun: RerunTarget = field(default_factory=RerunTarget)
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,7 @@ class EpisodeRecord:
     step_ms_median: float
     keyframes: int
     wall_s: float
+    rerun_ms_median: float | None = None
 
 
 def _peak_rss_mb() -> float:
@@ -69,15 +73,30 @@ def run_episode(
     text: MiniLMTextEncoder,
     max_steps: int,
     seed: int,
+    rerun: RerunTarget | None = None,
 ) -> tuple[EpisodeRecord, list[float]]:
     """One episode; returns its record and the agent-side step times (ms)."""
     env = SimEnv(world, seed=seed)
     env.reset(AgentState(episode.start_x_m, episode.start_y_m, episode.start_yaw_rad))
     nav = build_sim_navigator(get_preset(preset_name), env, text, seed=seed)
-    t0 = time.perf_counter()
-    res = nav.find(episode.category.replace("_", " "), max_steps)
-    wall = time.perf_counter() - t0
     truth = env.privileged
+    logger = None
+    true_xy: list[tuple[float, float]] = [(truth.state.x_m, truth.state.y_m)]
+    if rerun is not None and rerun.enabled:
+        logger = RerunLogger(rerun.for_episode(episode.episode_id), episode.episode_id).attach(nav)
+        nav.subscribe(lambda _: true_xy.append((truth.state.x_m, truth.state.y_m)))
+    t0 = time.perf_counter()
+    try:
+        res = nav.find(episode.category.replace("_", " "), max_steps)
+    finally:
+        wall = time.perf_counter() - t0
+        if logger is not None:
+            targets = [
+                (np.asarray(o.bbox_min), np.asarray(o.bbox_max))
+                for o in world.scene.objects_of(episode.category)
+            ]
+            logger.log_ground_truth(true_xy, targets, f"true {episode.category}")
+            logger.close()
     final = world.geodesic_to_goal(episode.category, truth.state.x_m, truth.state.y_m)
     m = episode_metrics(
         res.reason == StopReason.REACHED,
@@ -102,6 +121,7 @@ def run_episode(
         float(np.median(res.agent_step_ms)) if res.agent_step_ms else 0.0,
         len(nav.memory),
         wall,
+        float(np.median(logger.step_ms)) if logger is not None and logger.step_ms else None,
     )
     return rec, list(res.agent_step_ms)
 
@@ -126,7 +146,13 @@ def run_eval(
         )
         for k, ep in enumerate(episodes):
             rec, t = run_episode(
-                world, ep, cfg.preset, text, cfg.max_steps, seed=cfg.seed * 1000 + i * 100 + k
+                world,
+                ep,
+                cfg.preset,
+                text,
+                cfg.max_steps,
+                seed=cfg.seed * 1000 + i * 100 + k,
+                rerun=cfg.rerun,
             )
             records.append(rec)
             times.extend(t)
@@ -153,6 +179,13 @@ def run_eval(
         "step_ms_p90": float(np.percentile(times, 90)) if times else 0.0,
         "peak_rss_mb": _peak_rss_mb(),
         "keyframes_mean": float(np.mean([r.keyframes for r in records])),
+        "wall_ms_per_step": 1e3 * sum(r.wall_s for r in records) / max(1, int(arr["steps"].sum())),
+        "rerun": cfg.rerun.mode.value,
+        "rerun_ms_median": (
+            float(np.median(rr_ms))
+            if (rr_ms := [r.rerun_ms_median for r in records if r.rerun_ms_median is not None])
+            else None
+        ),
         "commit": git_commit(),
         "perception": "simulator semantic sensor with its seeded noise model (stand-in for GroundingDINO/SAM/CLIP)",
         "records": [asdict(r) for r in records],
