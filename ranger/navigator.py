@@ -214,6 +214,7 @@ class Navigator:
         self._value: ValueMap | None = None
         self._blocked_in_row = 0
         self._scan_turns = 0
+        self._forgiven = False
         self._env_ms = 0.0
 
     def subscribe(self, listener: Callable[[StepEvent], None]) -> None:
@@ -459,6 +460,7 @@ class Navigator:
         if cancel is None:
             self._cancel.clear()
             cancel = self._cancel
+        self._forgiven = False
         if self.grids is None:
             self._observe()
         assert self.grids is not None
@@ -560,6 +562,13 @@ class Navigator:
                 if self._scan_turns < 12:
                     self._scan_turns += 1
                     return Action.TURN_LEFT, None, "scan"
+                # frontiers given up earlier (bumps, no progress) get one more chance
+                if goal_emb is not None and not self._forgiven and self.planner.forgive_frontiers():
+                    self._forgiven = True
+                    self._scan_turns = 0
+                    relaxed = False
+                    reach = self.local.reach_field(self.grids, pose, include=include)
+                    continue
                 return None, None, "done"
             self._scan_turns = 0
             if target.mode == Mode.EXPLORE and self.steps < self.config.settings.initial_scan_turns:

@@ -143,6 +143,24 @@ def test_priority_and_blacklist() -> None:
     assert planner.blacklist.get(first.key) == "unreached within the step budget"
 
 
+def test_forgiving_frontiers_keeps_object_bans() -> None:
+    """Frontiers banned for bumps or no progress get a second chance when nothing else is
+    left; false-positive objects stay banned."""
+    g = _grids()
+    _room(g, door=True)
+    planner = HierarchicalPlanner(PlannerConfig())
+    first = planner.select(_ctx(g, []))
+    assert first is not None and first.mode == Mode.EXPLORE
+    planner.ban(first.key, "blocked")
+    planner.ban("object:3", "failed verification")
+    assert planner.select(_ctx(g, [])) is None  # the only frontier is banned
+    assert planner.forgive_frontiers()
+    again = planner.select(_ctx(g, []))
+    assert again is not None and again.key == first.key
+    assert planner.blacklist == {"object:3": "failed verification"}
+    assert not HierarchicalPlanner(PlannerConfig()).forgive_frontiers()
+
+
 def test_keyframe_memory_is_bounded() -> None:
     mem = KeyframeMemory(MemoryConfig(max_keyframes=5))
     for i in range(20):

@@ -159,6 +159,16 @@ class HierarchicalPlanner:
         c = self.config
         return o.n_in_view >= c.tau_obs and o.n_missed > o.n_detections
 
+    def forgive_frontiers(self) -> bool:
+        """Lift the bans on frontiers (blocked, no progress, unreachable) once the map has
+        changed enough that they may be worth another try; True if any was lifted."""
+        keys = [k for k in self.blacklist if k.startswith("frontier:")]
+        for k in keys:
+            del self.blacklist[k]
+        had = bool(keys or self._banned_xy)
+        self._banned_xy.clear()
+        return had
+
     def ban(self, key: str, reason: str) -> None:
         self.blacklist[key] = reason
         if self._current is not None and self._current.key == key:
