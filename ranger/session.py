@@ -118,6 +118,11 @@ class RobotSession:
         self._listener: Callable[[StepEvent], None] | None = None
         navigator.subscribe(self._forward)
 
+    @property
+    def motion_calls(self) -> int:
+        """Motion calls counted against max_motion_calls so far."""
+        return self._calls
+
     def _forward(self, event: StepEvent) -> None:
         listener = self._listener
         if listener is not None:

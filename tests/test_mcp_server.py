@@ -188,7 +188,7 @@ async def test_bad_input_is_refused_and_moves_nothing(factory: Factory) -> None:
             ("find_object", {"query": "bed", "max_steps": 10**9}, "over this server's limit"),
             ("find_object", {"query": 42}, "valid string"),
             ("find_object", {}, "Field required"),
-            ("navigate_to", {"target": True}, "target"),
+            ("navigate_to", {"target": True}, "Input should be a valid integer"),
             ("navigate_to", {"target": 999}, "no mapped object has id 999"),
             ("navigate_to", {"target": "spaceship"}, "no mapped object matches"),
             ("navigate_to", {"target": {"x_m": 500.0, "y_m": 0.0}}, "outside the mapped area"),

@@ -184,6 +184,10 @@ class PoseInfo(BaseModel):
     y_m: float = Field(description="Position y, meters (map frame).")
     yaw_deg: float = Field(description="Heading, degrees counter-clockwise from +x.")
 
+    @classmethod
+    def of(cls, x_m: float, y_m: float, yaw_rad: float) -> PoseInfo:
+        return cls(x_m=round(x_m, 3), y_m=round(y_m, 3), yaw_deg=round(math.degrees(yaw_rad), 1))
+
 
 class PlanInfo(BaseModel):
     """What a dry run would head for."""
@@ -218,11 +222,28 @@ class NavigationResult(BaseModel):
 
 def pose_info(session: RobotSession) -> PoseInfo | None:
     p = session.navigator.pose
-    if p is None:
-        return None
-    return PoseInfo(
-        x_m=round(p.x_m, 3), y_m=round(p.y_m, 3), yaw_deg=round(math.degrees(p.yaw_rad), 1)
+    return None if p is None else PoseInfo.of(p.x_m, p.y_m, p.yaw_rad)
+
+
+async def motion_tool(
+    ctx: Context[Any],
+    tool: str,
+    call: Callable[
+        [RobotSession, Callable[[StepEvent], None], threading.Event], NavResult | PlanPreview
+    ],
+    max_steps: int | None,
+    verb: str,
+) -> CallToolResult:
+    """What find_object and navigate_to share: run the call with progress and cancellation,
+    leave the map on disk, build the result."""
+    session = session_of(ctx)
+    out = await run_motion(
+        ctx,
+        lambda on_event, stop: call(session, on_event, stop),
+        max_steps or session.limits.max_steps_per_call,
     )
+    map_file = await in_thread(save_map, ctx, tool, out)
+    return navigation_result(session, out, verb, map_file)
 
 
 def navigation_result(
@@ -254,7 +275,7 @@ def navigation_result(
             text = (
                 f"Dry run (the robot did not move): would head for {out.target} ({out.mode}){dist}."
             )
-        return _result(res, text)
+        return structured(res, text)
     obj = None
     if out.object is not None:
         o = out.object
@@ -288,14 +309,7 @@ def navigation_result(
         text = f"Arrived; {walked}."
     else:
         text = f"Not reached ({out.reason.value.replace('_', ' ')}); {walked}."
-    return _result(res, text)
-
-
-def _result(model: BaseModel, text: str) -> CallToolResult:
-    return CallToolResult(
-        content=[TextContent(type="text", text=text)],
-        structured_content=model.model_dump(mode="json"),
-    )
+    return structured(res, text)
 
 
 def structured(model: BaseModel, text: str, *extra: Any) -> CallToolResult:

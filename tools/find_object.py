@@ -9,15 +9,7 @@ from mcp_types import CallToolResult, ToolAnnotations
 from pydantic import Field
 
 from ranger.navigator import MAX_QUERY_CHARS
-from tools._common import (
-    MOVES,
-    NavigationResult,
-    in_thread,
-    navigation_result,
-    run_motion,
-    save_map,
-    session_of,
-)
+from tools._common import MOVES, NavigationResult, motion_tool
 
 DESCRIPTION = """Find an object by free-text description and drive the robot to it.
 
@@ -43,13 +35,13 @@ async def find_object(
         Field(description="Most actions this call may take (default: the server's limit).", ge=1),
     ] = None,
 ) -> Annotated[CallToolResult, NavigationResult]:
-    session = session_of(ctx)
-    steps = max_steps or session.limits.max_steps_per_call
-    out = await run_motion(
-        ctx, lambda on_event, stop: session.find(query, max_steps, on_event, stop), steps
+    return await motion_tool(
+        ctx,
+        "find_object",
+        lambda session, on_event, stop: session.find(query, max_steps, on_event, stop),
+        max_steps,
+        "Found",
     )
-    map_file = await in_thread(save_map, ctx, "find_object", out)
-    return navigation_result(session, out, "Found", map_file)
 
 
 def register(server: MCPServer[Any]) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any
 
 from mcp.server.mcpserver import Context, MCPServer
@@ -33,9 +32,7 @@ async def get_status(ctx: Context[Any]) -> Annotated[CallToolResult, StatusInfo]
     session = session_of(ctx)
     st = await in_thread(session.status)
     info = StatusInfo(
-        pose=None
-        if st.pose is None
-        else PoseInfo(x_m=st.pose[0], y_m=st.pose[1], yaw_deg=round(math.degrees(st.pose[2]), 1)),
+        pose=None if st.pose is None else PoseInfo.of(*st.pose),
         steps_total=st.steps_total,
         mapped_area_m2=st.mapped_area_m2,
         objects=st.objects,

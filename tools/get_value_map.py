@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import base64
-import math
 from typing import Annotated, Any
 
 from mcp.server.mcpserver import Context, MCPServer
@@ -52,10 +51,7 @@ async def get_value_map(
 ) -> Annotated[CallToolResult, ValueMapInfo]:
     session = session_of(ctx)
     rep = await in_thread(session.value_map, query)
-    robot = None
-    if rep.robot_pose is not None:
-        x, y, yaw = rep.robot_pose
-        robot = PoseInfo(x_m=x, y_m=y, yaw_deg=round(math.degrees(yaw), 1))
+    robot = None if rep.robot_pose is None else PoseInfo.of(*rep.robot_pose)
     info = ValueMapInfo(
         query=query,
         width_px=rep.width_px,

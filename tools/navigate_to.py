@@ -9,15 +9,7 @@ from mcp_types import CallToolResult, ToolAnnotations
 from pydantic import BaseModel, Field, StrictInt
 
 from ranger.navigator import MAX_QUERY_CHARS
-from tools._common import (
-    MOVES,
-    NavigationResult,
-    in_thread,
-    navigation_result,
-    run_motion,
-    save_map,
-    session_of,
-)
+from tools._common import MOVES, NavigationResult, motion_tool
 
 DESCRIPTION = """Drive the robot to something already on its map: an object id from
 list_objects, an object label (the best-matching mapped object), or a map point {x_m, y_m}
@@ -44,16 +36,16 @@ async def navigate_to(
         Field(description="Most actions this call may take (default: the server's limit).", ge=1),
     ] = None,
 ) -> Annotated[CallToolResult, NavigationResult]:
-    session = session_of(ctx)
     goal: int | str | tuple[float, float] = (
         (target.x_m, target.y_m) if isinstance(target, MapPoint) else target
     )
-    steps = max_steps or session.limits.max_steps_per_call
-    out = await run_motion(
-        ctx, lambda on_event, stop: session.go_to(goal, max_steps, on_event, stop), steps
+    return await motion_tool(
+        ctx,
+        "navigate_to",
+        lambda session, on_event, stop: session.go_to(goal, max_steps, on_event, stop),
+        max_steps,
+        "Reached",
     )
-    map_file = await in_thread(save_map, ctx, "navigate_to", out)
-    return navigation_result(session, out, "Reached", map_file)
 
 
 def register(server: MCPServer[Any]) -> None:
