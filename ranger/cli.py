@@ -90,14 +90,15 @@ def _world(
 
 
 def _write_png(path: Path, rgb: np.ndarray) -> None:
-    import cv2
+    from ranger.viz.maps import encode_png
 
+    try:
+        png = encode_png(rgb)
+    except RuntimeError:
+        raise _fail(f"could not encode {path}") from None
     path.parent.mkdir(parents=True, exist_ok=True)
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise _fail(f"could not encode {path}")
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(buf.tobytes())
+    tmp.write_bytes(png)
     tmp.replace(path)
 
 

@@ -358,6 +358,13 @@ class Navigator:
         best = float((self._vocab_emb @ goal_emb).max()) if len(self._vocab_emb) else 1.0
         return PlanContext(self.grids, objs, goal_emb, best, value.values(objs), reach, self.steps)
 
+    def _new_value_map(self, goal_embedding: np.ndarray) -> ValueMap:
+        """A value map for a goal over every keyframe in memory."""
+        assert self.grids is not None
+        vm = ValueMap(self.grids, goal_embedding)
+        vm.add_keyframes(self.memory)
+        return vm
+
     def goal_values(self) -> np.ndarray | None:
         """(H, W) value map of the running (or last) find() goal; None when there is none."""
         with self.lock:
@@ -371,9 +378,9 @@ class Navigator:
         with self.lock:
             if self.grids is None:
                 return None
-            vm = ValueMap(self.grids, self.embedder.embed_texts([query])[0])
-            vm.add_keyframes(self.memory)
-            return vm.values(list(self.objects))
+            return self._new_value_map(self.embedder.embed_texts([query])[0]).values(
+                list(self.objects)
+            )
 
     def preview(
         self, query: str | None = None, target: int | str | tuple[float, float] | None = None
@@ -391,8 +398,7 @@ class Navigator:
             pose = self.trajectory[-1]
             if query is not None:
                 emb = self.embedder.embed_texts([_check_query(query)])[0]
-                vm = ValueMap(self.grids, emb)
-                vm.add_keyframes(self.memory)
+                vm = self._new_value_map(emb)
                 reach = self.local.reach_field(self.grids, pose)
                 planner = copy.deepcopy(self.planner)
                 tgt = planner.select(self._context(pose, emb, reach, vm))
@@ -465,8 +471,7 @@ class Navigator:
             self._observe()
         assert self.grids is not None
         if goal_emb is not None:
-            self._value = ValueMap(self.grids, goal_emb)
-            self._value.add_keyframes(self.memory)
+            self._value = self._new_value_map(goal_emb)
         path = 0.0
         times: list[float] = []
         start = self._call_start = self.steps
@@ -507,7 +512,7 @@ class Navigator:
         dist = None
         if chosen is not None and self.trajectory:
             p = self.trajectory[-1]
-            dist = float(np.min(np.hypot(chosen.points[:, 0] - p.x_m, chosen.points[:, 1] - p.y_m)))
+            dist = chosen.distance_xy_m(p.x_m, p.y_m)
         return NavResult(found, reason, self.steps - start, path, summary, dist, tuple(times))
 
     def _emit(

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -19,6 +19,7 @@ from ranger.navigator import (
     MAX_QUERY_CHARS,
     Navigator,
     NavResult,
+    ObjectSummary,
     PlanPreview,
     StepEvent,
 )
@@ -26,6 +27,7 @@ from ranger.viz.maps import (
     crop_bounds_m,
     encode_jpeg,
     encode_png,
+    fit_within,
     render_nav_map,
     render_value_map,
 )
@@ -283,22 +285,16 @@ class RobotSession:
             for o in nav.objects:
                 if o.confidence < min_confidence:
                     continue
-                lo, hi = o.bbox
-                c = o.center
-                dist = None
-                if pose is not None:
-                    dist = float(
-                        np.min(np.hypot(o.points[:, 0] - pose.x_m, o.points[:, 1] - pose.y_m))
-                    )
+                s = ObjectSummary.of(o)
                 out.append(
                     ObjectReport(
-                        o.id,
-                        o.label,
-                        round(float(o.confidence), 4),
-                        _r3(c),
-                        _r3(hi - lo),
-                        o.n_detections,
-                        None if dist is None else round(dist, 3),
+                        s.id,
+                        s.label,
+                        round(s.confidence, 4),
+                        _r3(s.position),
+                        _r3(s.size),
+                        s.observations,
+                        None if pose is None else round(o.distance_xy_m(pose.x_m, pose.y_m), 3),
                         None if emb is None else round(float(o.feature @ emb), 4),
                     )
                 )
@@ -370,8 +366,8 @@ class RobotSession:
             finally:
                 self._motion.release()
         jpeg = encode_jpeg(frame.rgb, max_side_px)
-        scale = min(1.0, max_side_px / max(frame.height, frame.width))
-        return jpeg, max(1, int(frame.width * scale)), max(1, int(frame.height * scale))
+        w, h, _ = fit_within(frame.width, frame.height, max_side_px)
+        return jpeg, w, h
 
     def status(self) -> StatusReport:
         nav = self.navigator
@@ -400,7 +396,7 @@ def check_query(query: str) -> str:
     return q
 
 
-def _r3(v: np.ndarray) -> tuple[float, float, float]:
+def _r3(v: Sequence[float]) -> tuple[float, float, float]:
     return (round(float(v[0]), 3), round(float(v[1]), 3), round(float(v[2]), 3))
 
 

@@ -176,15 +176,16 @@ class OccupancyGrids:
         hidden between columns (beyond a door jamb, behind a sofa) stays unknown."""
         c = self.config
         d2 = np.hypot(pw[..., 0] - cam[0], pw[..., 1] - cam[1])
-        obst_d = np.where(in_band, d2, np.inf).min(axis=0)
+        cols = np.arange(d2.shape[1])
+        band_d = np.where(in_band, d2, np.inf)
+        obst_idx = band_d.argmin(axis=0)
+        obst_d = band_d[obst_idx, cols]
         floor_d = np.where(is_floor & (d2 < obst_d[None, :]), d2, -1.0)
         reach_idx = floor_d.argmax(axis=0)
-        cols = np.arange(floor_d.shape[1])
         valid = floor_d[reach_idx, cols] > 0
         end = pw[reach_idx, cols, :2]
         # a column that sees an obstacle but no floor (a wall close by, the floor in front of
         # it below the image): its ray crossed the obstacle band unblocked up to the obstacle
-        obst_idx = np.where(in_band, d2, np.inf).argmin(axis=0)
         wall_only = ~valid & np.isfinite(obst_d)
         end[wall_only] = pw[obst_idx[wall_only], cols[wall_only], :2]
         valid |= wall_only

@@ -73,6 +73,10 @@ class MappedObject:
     def bbox(self) -> tuple[np.ndarray, np.ndarray]:
         return self.points.min(axis=0), self.points.max(axis=0)
 
+    def distance_xy_m(self, x_m: float, y_m: float) -> float:
+        """Horizontal distance (meters) from (x, y) to the object's nearest point."""
+        return float(np.min(np.hypot(self.points[:, 0] - x_m, self.points[:, 1] - y_m)))
+
 
 def voxel_downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
     """One point (the mean) per occupied voxel."""

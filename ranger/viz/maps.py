@@ -129,12 +129,17 @@ def encode_png(rgb: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
+def fit_within(width: int, height: int, max_side_px: int) -> tuple[int, int, float]:
+    """(width, height, scale) of an image shrunk (never enlarged) to at most max_side_px a side."""
+    scale = min(1.0, max_side_px / max(width, height))
+    return max(1, int(width * scale)), max(1, int(height * scale)), scale
+
+
 def encode_jpeg(rgb: np.ndarray, max_side_px: int = 320, quality: int = 80) -> bytes:
-    """JPEG bytes of an RGB image downscaled to at most max_side_px a side."""
-    scale = min(1.0, max_side_px / max(rgb.shape[:2]))
+    """JPEG bytes of an RGB image downscaled to at most max_side_px a side (see fit_within)."""
+    w, h, scale = fit_within(rgb.shape[1], rgb.shape[0], max_side_px)
     if scale < 1.0:
-        size = (max(1, int(rgb.shape[1] * scale)), max(1, int(rgb.shape[0] * scale)))
-        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+        rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
     ok, buf = cv2.imencode(
         ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
     )

@@ -27,8 +27,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from ranger.mapping.object_map import MappedObject
 from ranger.navigator import Navigator, StepEvent
-from ranger.viz.maps import encode_jpeg, render_nav_map, render_value_map
+from ranger.viz.maps import encode_jpeg, fit_within, render_nav_map, render_value_map
 
 
 class RerunMode(StrEnum):
@@ -145,8 +146,7 @@ class RerunLogger:
         """Subscribe to the navigator's event stream and log its camera model."""
         self._nav = navigator
         intr = navigator.intrinsics
-        scale = min(1.0, self.config.image_max_px / max(intr.width, intr.height))
-        self._scale = scale
+        w, h, scale = fit_within(intr.width, intr.height, self.config.image_max_px)
         self._K = np.array(
             [
                 [intr.fx * scale, 0.0, intr.cx * scale],
@@ -154,7 +154,7 @@ class RerunLogger:
                 [0.0, 0.0, 1.0],
             ]
         )
-        self._res = (max(1, round(intr.width * scale)), max(1, round(intr.height * scale)))
+        self._res = (w, h)  # the size of the JPEGs logged into this pinhole
         navigator.subscribe(self.on_step)
         return self
 
@@ -253,13 +253,13 @@ class RerunLogger:
         colors = cv2.applyColorMap(t[:, None], cv2.COLORMAP_VIRIDIS)[:, 0, ::-1]
         self.rec.log(f"world/keyframe_points/{index}", rr.Points3D(pts, colors=colors, radii=0.01))
 
-    def _log_objects(self, objects: Sequence[object]) -> None:
+    def _log_objects(self, objects: Sequence[MappedObject]) -> None:
         mins, sizes, labels = [], [], []
         for o in objects:
-            lo, hi = o.bbox  # type: ignore[attr-defined]
+            lo, hi = o.bbox
             mins.append(lo)
             sizes.append(np.maximum(hi - lo, 0.02))
-            labels.append(f"{o.label} #{o.id} ({o.confidence:.2f})")  # type: ignore[attr-defined]
+            labels.append(f"{o.label} #{o.id} ({o.confidence:.2f})")
         self.rec.log(
             "world/objects",
             rr.Boxes3D(mins=mins, sizes=sizes, labels=labels, colors=[(200, 40, 160)]),
