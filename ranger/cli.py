@@ -24,6 +24,12 @@ sim_app = typer.Typer(
     help="The built-in indoor simulator.", no_args_is_help=True, pretty_exceptions_show_locals=False
 )
 app.add_typer(sim_app, name="sim")
+models_app = typer.Typer(
+    help="Perception models (GroundingDINO, SAM, CLIP): fetch for offline use."
+)
+app.add_typer(models_app, name="models")
+bench_app = typer.Typer(help="Benchmarks that print tables.")
+app.add_typer(bench_app, name="bench")
 
 SeedOpt = Annotated[int, typer.Option(help="Scene seed of the procedural apartment.")]
 RoomsOpt = Annotated[
@@ -393,9 +399,13 @@ def demo(
 @app.command("eval")
 def eval_cmd(
     preset: Annotated[
-        str, typer.Option(help="Preset: privileged, privileged-nearest-frontier, random.")
+        str, typer.Option(help="Preset: privileged, privileged-nearest-frontier, random, paper.")
     ] = "privileged",
     scenes: Annotated[int, typer.Option(help="Scenes (seeds seed .. seed + scenes - 1).")] = 10,
+    offline: Annotated[
+        bool, typer.Option(help="Model presets: local folders and the hub cache only, no network.")
+    ] = False,
+    device: Annotated[str, typer.Option(help="Model presets: auto, cpu or cuda.")] = "auto",
     episodes_per_scene: Annotated[int, typer.Option(help="Episodes per scene.")] = 5,
     seed: Annotated[int, typer.Option(help="First scene seed and the episode seed.")] = 0,
     max_steps: Annotated[
@@ -413,12 +423,14 @@ def eval_cmd(
     from tqdm import tqdm
 
     from ranger.eval.runner import EpisodeRecord, EvalConfig, format_table, run_eval
+    from ranger.perception.models.loading import ModelNotAvailableError
+    from ranger.presets import configure_models, get_preset
 
     try:
         from ranger.viz.rerun_log import RerunTarget
 
         cfg = EvalConfig(
-            preset,
+            configure_models(get_preset(preset), offline=offline, device=device),
             scenes,
             episodes_per_scene,
             seed,
@@ -435,14 +447,78 @@ def eval_cmd(
 
         report = run_eval(cfg, progress)
         bar.close()
-    except ValueError as err:
+    except (ValueError, ModelNotAvailableError) as err:
         raise _fail(str(err)) from None
     typer.echo(format_table([report]))
-    typer.echo(
-        "perception: the simulator's semantic sensor with its noise model; metrics from simulator ground truth"
-    )
+    typer.echo(f"perception: {report['perception']}; metrics from simulator ground truth")
     if json_out is not None:
         _write_json(json_out, report)
+
+
+@models_app.command("fetch")
+def models_fetch(
+    preset: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Model perception preset whose models to fetch (repeatable); default paper."
+        ),
+    ] = None,
+    model: Annotated[
+        list[str] | None, typer.Option(help="Another hub id or local folder to fetch / check.")
+    ] = None,
+    cache_dir: Annotated[
+        Path | None, typer.Option(help="Hub cache folder (default: huggingface_hub's, HF_HOME).")
+    ] = None,
+) -> None:
+    """Download the configured models into the Hugging Face cache so that offline mode
+    (RuntimeConfig.offline, --offline) finds them; local folders are checked instead."""
+    from ranger.perception.models.config import MODEL_PERCEPTION_PRESETS
+    from ranger.perception.models.loading import ModelNotAvailableError, fetch
+
+    names = preset or ([] if model else ["paper"])
+    refs: list[str] = []
+    for name in names:
+        if name not in MODEL_PERCEPTION_PRESETS:
+            raise _fail(
+                f"unknown model perception preset {name!r}; known: {', '.join(MODEL_PERCEPTION_PRESETS)}"
+            )
+        refs += MODEL_PERCEPTION_PRESETS[name].model_refs()
+    refs += model or []
+    for ref in dict.fromkeys(refs):
+        try:
+            path = fetch(ref, str(cache_dir) if cache_dir else None)
+        except ModelNotAvailableError as err:
+            raise _fail(str(err)) from None
+        except Exception as err:  # network or hub errors: name the model, keep going no further
+            raise _fail(f"could not fetch {ref!r}: {err}") from None
+        typer.echo(f"{ref} -> {path}")
+
+
+@bench_app.command("perception")
+def bench_perception(
+    repeats: Annotated[int, typer.Option(help="Timed runs per stage (after one warm-up).")] = 3,
+    regions: Annotated[int, typer.Option(help="Boxes segmented and embedded per keyframe.")] = 8,
+    sam_vit_b: Annotated[bool, typer.Option(help="Also time SAM ViT-B (slow on a CPU).")] = True,
+    owlv2: Annotated[
+        bool, typer.Option(help="Also time OWLv2-base (the detector ablation).")
+    ] = True,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Write the timings to this JSON file.")
+    ] = None,
+) -> None:
+    """Time GroundingDINO, OWLv2, SlimSAM, SAM ViT-B, CLIP and the whole keyframe pipeline at
+    640x480 with random weights at the published sizes (device chosen automatically)."""
+    from dataclasses import asdict
+
+    from ranger.perception.models.bench import format_perception_table, run_perception_bench
+
+    if repeats < 1 or regions < 1:
+        raise _fail("repeats and regions must be >= 1")
+    rows = run_perception_bench(repeats, regions, sam_vit_b, owlv2)
+    typer.echo(format_perception_table(rows))
+    typer.echo("weights are random (architecture timing only); frame: a simulator view")
+    if json_out is not None:
+        _write_json(json_out, [asdict(r) for r in rows])
 
 
 def main() -> None:

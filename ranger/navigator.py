@@ -7,7 +7,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import cv2
@@ -15,12 +15,17 @@ import numpy as np
 
 from ranger.camera import CameraIntrinsics
 from ranger.envs.base import Action, Environment, Frame
-from ranger.geometry.base import CONFIDENCE_THRESHOLD, GeometryBackend, GeometryEstimate
+from ranger.geometry.base import (
+    CONFIDENCE_THRESHOLD,
+    GeometryBackend,
+    GeometryEstimate,
+    PointMap,
+)
 from ranger.mapping.grids import GridConfig, OccupancyGrids
 from ranger.mapping.object_map import MappedObject, ObjectMap, ObjectMapConfig, ObjectObservation
 from ranger.mapping.value_map import ValueMap
 from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
-from ranger.perception.base import Detector, Embedder, Segmenter
+from ranger.perception.base import BatchDetector, Detection, Detector, Embedder, Segmenter
 from ranger.planning.fmm import FMMPlanner, LocalPlannerConfig, Pose2D, turn_toward
 from ranger.planning.high_level import (
     HierarchicalPlanner,
@@ -139,6 +144,24 @@ def _check_query(query: str) -> str:
 def _check_steps(max_steps: int) -> None:
     if max_steps < 1:
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+
+
+def mask_on_grid(mask: np.ndarray, point_map: PointMap, camera: CameraIntrinsics) -> np.ndarray:
+    """A pixel mask (at camera resolution or a scaled copy of it) sampled at the pixel
+    centres of the point map's cells: (h, w) bool."""
+    s = point_map.stride
+    h, w = point_map.confidence.shape
+    rows = ((np.arange(h) * s + s // 2) * mask.shape[0] // camera.height).clip(0, mask.shape[0] - 1)
+    cols = ((np.arange(w) * s + s // 2) * mask.shape[1] // camera.width).clip(0, mask.shape[1] - 1)
+    return mask[np.ix_(rows, cols)]
+
+
+def resize_to_width(rgb: np.ndarray, width_px: int) -> np.ndarray:
+    """The image scaled to width_px (never enlarged), aspect kept."""
+    h, w = rgb.shape[:2]
+    if w <= width_px:
+        return rgb.copy()
+    return cv2.resize(rgb, (width_px, round(h * width_px / w)), interpolation=cv2.INTER_AREA)
 
 
 @dataclass(frozen=True)
@@ -269,44 +292,82 @@ class Navigator:
         vocab = [v.replace("_", " ") for v in self.config.settings.vocabulary]
         return ([goal] if goal else []) + [v for v in vocab if v != goal]
 
-    def _perceive(self, frame: Frame, geo: GeometryEstimate) -> None:
-        dets = self.detector.detect(frame, self._prompt())
-        masks = self.segmenter.segment(frame, dets) if dets else []
-        feats = (
-            self.embedder.embed_regions(frame, masks) if dets else np.zeros((0, self.embedder.dim))
-        )
-        pm = geo.point_map
+    def _observations(
+        self,
+        frame: Frame,
+        dets: Sequence[Detection],
+        point_map: PointMap | None,
+        T_world_cam: np.ndarray,
+    ) -> list[ObjectObservation]:
+        """Masks and region embeddings of detections, lifted to world points through the
+        point map (frame may be smaller than the camera image: masks are resampled)."""
+        if not dets or point_map is None:
+            return []
+        masks = self.segmenter.segment(frame, dets, point_map)
+        feats = self.embedder.embed_regions(frame, masks)
+        trusted = point_map.confidence >= CONFIDENCE_THRESHOLD
         obs = []
-        if pm is not None:
-            s = pm.stride
-            h, w = pm.confidence.shape
-            for d, m, f in zip(dets, masks, feats, strict=True):
-                ms = m[s // 2 :: s, s // 2 :: s][:h, :w] & (pm.confidence >= CONFIDENCE_THRESHOLD)
-                if ms.sum() < 3:
-                    continue
-                obs.append(
-                    ObjectObservation(d.label, d.score, pm.world_points(geo.T_world_cam, ms), f)
-                )
+        for d, m, f in zip(dets, masks, feats, strict=True):
+            ms = mask_on_grid(m, point_map, self.intrinsics) & trusted
+            if ms.sum() < 3:
+                continue
+            obs.append(
+                ObjectObservation(d.label, d.score, point_map.world_points(T_world_cam, ms), f)
+            )
+        return obs
+
+    def _perceive(self, frame: Frame, geo: GeometryEstimate) -> None:
+        prompt = self._prompt()
+        dets = self.detector.detect(frame, prompt)
+        obs = self._observations(frame, dets, geo.point_map, geo.T_world_cam)
         ids = self.objects.update(obs, self.steps)
         self.objects.note_visibility(self._objects_in_view(geo), {i for i in ids if i >= 0})
+        pm = geo.point_map
         if geo.is_keyframe and pm is not None:
+            mc = self.config.memory
             pts = pm.confident_world_points(geo.T_world_cam)
-            n = self.config.memory.points_per_keyframe
-            pts = pts[:: max(1, len(pts) // n)].astype(np.float32)
-            tw, th = self.config.memory.thumbnail_px
-            thumb = cv2.resize(frame.rgb, (tw, th), interpolation=cv2.INTER_AREA)
+            pts = pts[:: max(1, len(pts) // mc.points_per_keyframe)].astype(np.float32)
+            kept = resize_to_width(frame.rgb, mc.image_width_px) if mc.keep_images else None
             kf = Keyframe(
                 self.memory.next_index(),
                 frame.index,
-                thumb,
+                cv2.resize(frame.rgb, mc.thumbnail_px, interpolation=cv2.INTER_AREA),
                 geo.T_world_cam,
                 pts,
                 self.embedder.embed_frame(frame),
                 tuple(dets),
+                frozenset(prompt),
+                kept,
+                pm if mc.keep_images else None,
             )
             self.memory.add(kf)
             if self._value is not None:
                 self._value.add_keyframes([kf])
+
+    def detect_in_memory(self, query: str) -> int:
+        """Look for query in the kept keyframe images whose detector prompt lacked it
+        (batched when the detector can); what is found joins the object map. Keyframes
+        already prompted with it are not detected again. Returns keyframes processed."""
+        todo = [
+            kf
+            for kf in self.memory
+            if kf.image is not None and kf.point_map is not None and query not in kf.prompted
+        ]
+        if not todo:
+            return 0
+        frames = [Frame(kf.image, 0.0, kf.frame_index) for kf in todo if kf.image is not None]
+        if isinstance(self.detector, BatchDetector):
+            found = self.detector.detect_many(frames, [query])
+        else:
+            found = [self.detector.detect(f, [query]) for f in frames]
+        for kf, f, dets in zip(todo, frames, found, strict=True):
+            self.objects.update(
+                self._observations(f, dets, kf.point_map, kf.T_world_cam), self.steps
+            )
+            self.memory.update(
+                replace(kf, detections=kf.detections + tuple(dets), prompted=kf.prompted | {query})
+            )
+        return len(todo)
 
     def _objects_in_view(self, geo: GeometryEstimate) -> set[int]:
         """Objects whose centre projects into the image, in front, within 4 m, unoccluded.
@@ -426,6 +487,8 @@ class Navigator:
         _check_steps(max_steps)
         self._goal_text = query
         goal_emb = self.embedder.embed_texts([query])[0]
+        with self.lock:
+            self.detect_in_memory(query)
         return self._run(goal_emb, None, max_steps, cancel)
 
     def go_to(

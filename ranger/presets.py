@@ -5,6 +5,13 @@
 - ``privileged-nearest-frontier``: the same with nearest-frontier exploration (ablation of
   the high-level planner).
 - ``random``: a random walk that calls stop at random (the floor).
+- ``paper``: true depth + pose with the paper's perception models (GroundingDINO-tiny,
+  SlimSAM, CLIP ViT-B/32 through transformers) on keyframes only; needs their weights
+  (``ranger models fetch --preset paper``). The geometry becomes RGB-only with the SLAM
+  backend.
+
+Perception is either the simulator's semantic sensor (SimPerceptionConfig, "sim") or real
+models (ModelPerceptionConfig, named presets in perception/models/config.py).
 """
 
 from __future__ import annotations
@@ -18,22 +25,16 @@ from ranger.envs.sim.categories import DISTRACTOR_CATEGORIES, OBJECTNAV_CATEGORI
 from ranger.envs.sim.env import SimEnv
 from ranger.geometry.privileged import PrivilegedGeometry, PrivilegedGeometryConfig
 from ranger.navigator import Navigator, NavigatorConfig, NavigatorSettings
-from ranger.perception.sim_sensor import (
-    SimDetectorNoise,
-    SimEmbedder,
-    SimMaskSegmenter,
-    SimSemanticDetector,
-)
+from ranger.perception.base import Perception
+from ranger.perception.models.config import MODEL_PERCEPTION_PRESETS, ModelPerceptionConfig
+from ranger.perception.models.loading import DeviceChoice
+from ranger.perception.sim_sensor import SimPerceptionConfig
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.planning.high_level import FrontierChoice, PlannerConfig
 
 
 class GeometryKind(StrEnum):
     PRIVILEGED = "privileged"
-
-
-class PerceptionKind(StrEnum):
-    SIM = "sim"
 
 
 @dataclass(frozen=True)
@@ -43,10 +44,11 @@ class Preset:
     name: str
     description: str
     geometry: GeometryKind = GeometryKind.PRIVILEGED
-    perception: PerceptionKind = PerceptionKind.SIM
+    perception: SimPerceptionConfig | ModelPerceptionConfig = field(
+        default_factory=SimPerceptionConfig
+    )
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     geometry_config: PrivilegedGeometryConfig = field(default_factory=PrivilegedGeometryConfig)
-    detector_noise: SimDetectorNoise = field(default_factory=SimDetectorNoise)
 
 
 VOCABULARY: tuple[str, ...] = OBJECTNAV_CATEGORIES + tuple(
@@ -70,6 +72,17 @@ PRESETS: Mapping[str, Preset] = MappingProxyType(
             "random walk with random stops (floor)",
             navigator=replace(_BASE, settings=replace(_BASE.settings, random_policy=True)),
         ),
+        "paper": Preset(
+            "paper",
+            "true depth + pose, GroundingDINO + SlimSAM + CLIP on keyframes, full planner",
+            perception=MODEL_PERCEPTION_PRESETS["paper"],
+            # the models are too slow for every frame; the paper runs them on keyframes
+            navigator=replace(
+                _BASE,
+                settings=replace(_BASE.settings, perceive_every_frame=False),
+                memory=replace(_BASE.memory, keep_images=True),
+            ),
+        ),
     }
 )
 
@@ -82,13 +95,58 @@ def get_preset(name: str) -> Preset:
         raise ValueError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}") from None
 
 
-def build_sim_navigator(
+def configure_models(
+    preset: Preset,
+    detector: str | None = None,
+    segmenter: str | None = None,
+    embedder: str | None = None,
+    offline: bool | None = None,
+    device: str | None = None,
+) -> Preset:
+    """A model preset with other model ids / folders, offline flag or device (auto, cpu,
+    cuda); None keeps what the preset has. Presets without models are returned unchanged
+    unless a model is named, which raises ValueError."""
+    p = preset.perception
+    if not isinstance(p, ModelPerceptionConfig):
+        if detector or segmenter or embedder:
+            raise ValueError(
+                f"preset {preset.name!r} uses the simulator's semantic sensor; model ids apply to model presets such as 'paper'"
+            )
+        return preset
+    rt = p.runtime
+    if offline is not None:
+        rt = replace(rt, offline=offline)
+    if device is not None:
+        try:
+            rt = replace(rt, device=DeviceChoice(device))
+        except ValueError:
+            raise ValueError(f"device must be one of auto, cpu, cuda; got {device!r}") from None
+    return replace(preset, perception=p.with_models(detector, segmenter, embedder, rt))
+
+
+def build_perception(
     preset: Preset, env: SimEnv, text: MiniLMTextEncoder, seed: int = 0
+) -> Perception:
+    """The preset's perception for a simulator episode (models load here, once)."""
+    if isinstance(preset.perception, ModelPerceptionConfig):
+        return preset.perception.setup()
+    return preset.perception.setup(env.privileged, text, seed)
+
+
+def build_sim_navigator(
+    preset: Preset,
+    env: SimEnv,
+    text: MiniLMTextEncoder,
+    seed: int = 0,
+    perception: Perception | None = None,
 ) -> Navigator:
-    """Assemble a navigator for the built-in simulator from a preset."""
+    """Assemble a navigator for the built-in simulator from a preset. Model perception can
+    be passed in to share loaded models between episodes; the simulator's semantic sensor is
+    bound to one environment and always built here."""
     geometry = PrivilegedGeometry(env.privileged, env.intrinsics, preset.geometry_config)
-    detector = SimSemanticDetector(env.privileged, text, preset.detector_noise, seed=seed)
-    segmenter = SimMaskSegmenter(env.privileged)
-    embedder = SimEmbedder(env.privileged, text)
+    if perception is None or isinstance(preset.perception, SimPerceptionConfig):
+        perception = build_perception(preset, env, text, seed)
     cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
-    return Navigator(env, geometry, detector, segmenter, embedder, cfg)
+    return Navigator(
+        env, geometry, perception.detector, perception.segmenter, perception.embedder, cfg
+    )

@@ -31,10 +31,10 @@ def build_session(settings: ServerSettings) -> RobotSession:
     from ranger.envs.sim.generator import generate_scene
     from ranger.envs.sim.scene_io import load_scene
     from ranger.perception.text_encoder import MiniLMTextEncoder
-    from ranger.presets import build_sim_navigator, get_preset
+    from ranger.presets import build_sim_navigator
     from ranger.viz.rerun_log import RerunLogger, RerunTarget
 
-    preset = get_preset(settings.preset)
+    preset = settings.nav_preset()
     scene = (
         load_scene(settings.scene_file)
         if settings.scene_file is not None

@@ -36,6 +36,22 @@ def serve(
     width: Annotated[int | None, typer.Option(help="Camera width, pixels.")] = None,
     height: Annotated[int | None, typer.Option(help="Camera height, pixels.")] = None,
     preset: Annotated[str | None, typer.Option(help="Navigation preset.")] = None,
+    detector_model: Annotated[
+        str | None, typer.Option(help="Model presets: detector hub id or folder.")
+    ] = None,
+    segmenter_model: Annotated[
+        str | None, typer.Option(help="Model presets: SAM-family hub id or folder.")
+    ] = None,
+    embedder_model: Annotated[
+        str | None, typer.Option(help="Model presets: CLIP hub id or folder.")
+    ] = None,
+    models_offline: Annotated[
+        bool | None,
+        typer.Option(
+            "--models-offline/--models-online", help="Model presets: no network, cache only."
+        ),
+    ] = None,
+    device: Annotated[str | None, typer.Option(help="Model presets: auto, cpu or cuda.")] = None,
     max_steps: Annotated[int | None, typer.Option(help="Most actions per motion call.")] = None,
     max_motion_calls: Annotated[
         int | None, typer.Option(help="Most motion calls over the server's life.")
@@ -69,15 +85,18 @@ def serve(
             width=width,
             height=height,
             preset=preset,
+            detector_model=detector_model,
+            segmenter_model=segmenter_model,
+            embedder_model=embedder_model,
+            models_offline=models_offline,
+            device=device,
             max_steps=max_steps,
             max_motion_calls=max_motion_calls,
             dry_run=dry_run,
             output_dir=output_dir,
             rerun=rerun,
         )
-        from ranger.presets import get_preset
-
-        get_preset(settings.preset)
+        settings.nav_preset()
     except ValueError as err:
         typer.secho(f"error: {err}", err=True, fg=typer.colors.RED)
         raise typer.Exit(2) from None

@@ -8,6 +8,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from enum import StrEnum
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ranger.presets import Preset
 
 
 class Transport(StrEnum):
@@ -22,7 +26,8 @@ class ServerSettings:
     Environment: the built-in simulator on a generated apartment (scene_seed, rooms) or a
     scene file; width / height: camera pixels; start_seed: the robot's random start pose.
     Limits: max_steps (per motion call), max_motion_calls, dry_run. output_dir: where each
-    motion call leaves a PNG of the map (None: nowhere). rerun: off, save:PATH.rrd, spawn or
+    motion call leaves a PNG of the map (None: nowhere). Model presets (paper): the
+    detector / segmenter / embedder model ids or folders, offline mode and device. rerun: off, save:PATH.rrd, spawn or
     connect:ADDR (a recording of everything the navigator does). Transport: stdio, or
     streamable HTTP on host:port (loopback unless a bearer token is set)."""
 
@@ -33,6 +38,11 @@ class ServerSettings:
     width: int = 640
     height: int = 480
     preset: str = "privileged"
+    detector_model: str | None = None
+    segmenter_model: str | None = None
+    embedder_model: str | None = None
+    models_offline: bool = False
+    device: str = "auto"
     max_steps: int = 500
     max_motion_calls: int | None = None
     dry_run: bool = False
@@ -60,6 +70,19 @@ class ServerSettings:
                 f"binding to {self.host} exposes the robot to the network: set a bearer token "
                 "(--token or RANGER_TOKEN) or bind to 127.0.0.1"
             )
+
+    def nav_preset(self) -> Preset:
+        """The navigation preset with the model settings applied (ValueError if unknown)."""
+        from ranger.presets import configure_models, get_preset
+
+        return configure_models(
+            get_preset(self.preset),
+            self.detector_model,
+            self.segmenter_model,
+            self.embedder_model,
+            self.models_offline,
+            self.device,
+        )
 
     @classmethod
     def from_env(cls, env: Mapping[str, str] | None = None, **overrides: object) -> ServerSettings:

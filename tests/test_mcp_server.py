@@ -21,10 +21,12 @@ from ranger.envs.sim.config import CameraConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.views import look_at_object
 from ranger.navigator import NavResult, StopReason
+from ranger.perception.models.config import ModelPerceptionConfig
+from ranger.perception.models.loading import ModelNotAvailableError
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import build_sim_navigator, get_preset
 from ranger.session import RobotSession, SafetyLimits
-from server.app import build_server
+from server.app import build_server, build_session
 from server.settings import ServerSettings
 
 pytestmark = pytest.mark.anyio
@@ -383,3 +385,25 @@ def test_settings_from_env_and_http_needs_a_token_off_loopback() -> None:
     ok = ServerSettings.from_env({"RANGER_TRANSPORT": "http", "RANGER_HOST": "0.0.0.0"}, token="t")
     assert ok.token == "t"
     assert ServerSettings.from_env({"RANGER_TRANSPORT": "http"}).host == "127.0.0.1"
+
+
+def test_model_settings_reach_the_preset(tmp_path: Path) -> None:
+    s = ServerSettings.from_env(
+        {
+            "RANGER_PRESET": "paper",
+            "RANGER_EMBEDDER_MODEL": str(tmp_path / "clip"),
+            "RANGER_MODELS_OFFLINE": "1",
+            "RANGER_DEVICE": "cpu",
+        }
+    )
+    p = s.nav_preset().perception
+    assert isinstance(p, ModelPerceptionConfig)
+    assert p.embedder.model == str(tmp_path / "clip") and p.runtime.offline
+    assert p.runtime.device == "cpu" and p.detector.model == "IDEA-Research/grounding-dino-tiny"
+    with pytest.raises(ValueError, match="device must be one of auto, cpu, cuda"):
+        ServerSettings(preset="paper", device="tpu").nav_preset()
+    with pytest.raises(ValueError, match="simulator's semantic sensor"):
+        ServerSettings(detector_model="x").nav_preset()
+    # a missing model folder stops the server before it serves, naming the folder
+    with pytest.raises(ModelNotAvailableError, match=r"no config\.json"):
+        build_session(s)

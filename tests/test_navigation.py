@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.views import look_at_object
 from ranger.eval.runner import EvalConfig, format_table, run_eval
 from ranger.navigator import StopReason
+from ranger.perception.models.config import ModelPerceptionConfig
 from ranger.perception.sim_sensor import (
     SimDetectorNoise,
     SimEmbedder,
@@ -21,7 +23,7 @@ from ranger.perception.sim_sensor import (
     SimSemanticDetector,
 )
 from ranger.perception.text_encoder import MiniLMTextEncoder
-from ranger.presets import PRESETS, build_sim_navigator, get_preset
+from ranger.presets import PRESETS, Preset, build_sim_navigator, get_preset
 from ranger.viz.maps import MAX_SIDE_PX, render_nav_map, render_value_map
 
 
@@ -87,16 +89,33 @@ def _easy_start(world: SimWorld, category: str) -> AgentState:
 
 
 @pytest.mark.parametrize("name", list(PRESETS))
-def test_one_episode_per_preset(world: SimWorld, text: MiniLMTextEncoder, name: str) -> None:
+def test_one_episode_per_preset(
+    world: SimWorld,
+    text: MiniLMTextEncoder,
+    name: str,
+    tiny_preset: Callable[[Preset], Preset],
+) -> None:
+    preset = get_preset(name)
+    models = isinstance(preset.perception, ModelPerceptionConfig)
+    if models:
+        # the plumbing with tiny random models (their detections are meaningless)
+        preset = tiny_preset(preset)
     env = SimEnv(world, seed=0)
     env.reset(_easy_start(world, "bed"))
-    nav = build_sim_navigator(get_preset(name), env, text)
+    nav = build_sim_navigator(preset, env, text)
     events = []
     nav.subscribe(events.append)
-    res = nav.find("bed", max_steps=150)
-    assert 1 <= res.steps <= 150 and len(events) == res.steps
+    steps = 12 if models else 150
+    res = nav.find("bed", max_steps=steps)
+    assert 1 <= res.steps <= steps and len(events) == res.steps
     assert res.path_length_m >= 0 and all(t >= 0 for t in res.agent_step_ms)
-    if name != "random":
+    if models:
+        # perception ran on keyframes only and fed the object map and the keyframe memory
+        assert 1 <= len(nav.memory) < res.steps + 1
+        assert len(nav.objects) > 0
+        assert all(o.feature.shape == (16,) for o in nav.objects)
+        assert all(kf.embedding.shape == (16,) for kf in nav.memory)
+    elif name != "random":
         assert res.found and res.reason == StopReason.REACHED and res.object is not None
         assert res.object.label == "bed"
         # ground truth agrees: stopped within success distance of a view point

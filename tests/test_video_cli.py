@@ -157,3 +157,21 @@ def test_cli_eval_and_demo(tmp_path: Path) -> None:
     assert "result:" in res.output and "ground truth:" in res.output
     for name in ("map.png", "nav_map.png", "value_map.png", "view_toilet.png"):
         assert (tmp_path / "demo" / name).is_file(), name
+
+
+def test_models_fetch_checks_folders_and_names_what_is_missing(tmp_path: Path, tiny_models) -> None:  # type: ignore[no-untyped-def]
+    runner = CliRunner()
+    ok = runner.invoke(app, ["models", "fetch", "--model", str(tiny_models["clip"])])
+    assert ok.exit_code == 0 and f"-> {tiny_models['clip']}" in ok.output
+    bad = runner.invoke(app, ["models", "fetch", "--model", str(tmp_path / "nope")])
+    assert bad.exit_code == 2 and "has no config.json" in bad.output
+    assert runner.invoke(app, ["models", "fetch", "--preset", "nope"]).exit_code == 2
+
+
+def test_eval_of_a_model_preset_offline_without_weights(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setenv("HF_HUB_CACHE", str(tmp_path / "empty-cache"))
+    res = CliRunner().invoke(
+        app, ["eval", "--preset", "paper", "--offline", "--scenes", "1", "--episodes-per-scene", "1"]
+    )
+    assert res.exit_code == 2
+    assert "offline mode is on" in res.output and "ranger models fetch --preset paper" in res.output

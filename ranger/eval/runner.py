@@ -22,17 +22,20 @@ from ranger.envs.sim.episodes import Episode, SceneRef, generate_episodes
 from ranger.envs.sim.generator import generate_scene
 from ranger.eval.metrics import episode_metrics
 from ranger.navigator import StopReason
+from ranger.perception.base import Perception
+from ranger.perception.models.config import ModelPerceptionConfig
 from ranger.perception.text_encoder import MiniLMTextEncoder
-from ranger.presets import build_sim_navigator, get_preset
+from ranger.presets import Preset, build_sim_navigator, get_preset
 from ranger.viz.rerun_log import RerunLogger, RerunTarget
 
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """What to run: preset name, scene / episode counts, seed, step limit, camera size, and
-    where rerun recordings go (one per episode, with ground-truth overlays)."""
+    """What to run: preset (a name or a Preset), scene / episode counts, seed, step limit,
+    camera size, and where rerun recordings go (one per episode, with ground-truth
+    overlays)."""
 
-    preset: str
+    preset: str | Preset
     scenes: int = 10
     episodes_per_scene: int = 5
     seed: int = 0
@@ -69,16 +72,18 @@ def _peak_rss_mb() -> float:
 def run_episode(
     world: SimWorld,
     episode: Episode,
-    preset_name: str,
+    preset: Preset,
     text: MiniLMTextEncoder,
     max_steps: int,
     seed: int,
     rerun: RerunTarget | None = None,
+    perception: Perception | None = None,
 ) -> tuple[EpisodeRecord, list[float]]:
-    """One episode; returns its record and the agent-side step times (ms)."""
+    """One episode; returns its record and the agent-side step times (ms). perception:
+    loaded models shared between episodes (model presets only)."""
     env = SimEnv(world, seed=seed)
     env.reset(AgentState(episode.start_x_m, episode.start_y_m, episode.start_yaw_rad))
-    nav = build_sim_navigator(get_preset(preset_name), env, text, seed=seed)
+    nav = build_sim_navigator(preset, env, text, seed=seed, perception=perception)
     truth = env.privileged
     logger = None
     true_xy: list[tuple[float, float]] = [(truth.state.x_m, truth.state.y_m)]
@@ -130,9 +135,13 @@ def run_eval(
     cfg: EvalConfig, progress: Callable[[EpisodeRecord, int, int], None] | None = None
 ) -> dict[str, object]:
     """Run the benchmark; returns the report (see `ranger eval --help` for the fields)."""
-    get_preset(cfg.preset)  # fail fast on a bad name
+    preset = cfg.preset if isinstance(cfg.preset, Preset) else get_preset(cfg.preset)
     if cfg.scenes < 1 or cfg.episodes_per_scene < 1 or cfg.max_steps < 1:
         raise ValueError("scenes, episodes_per_scene and max_steps must be >= 1")
+    # models load once, before the first episode (a missing one fails here)
+    shared = (
+        preset.perception.setup() if isinstance(preset.perception, ModelPerceptionConfig) else None
+    )
     text = MiniLMTextEncoder()
     sim_cfg = SimConfig(camera=CameraConfig(cfg.width, cfg.height))
     records: list[EpisodeRecord] = []
@@ -148,11 +157,12 @@ def run_eval(
             rec, t = run_episode(
                 world,
                 ep,
-                cfg.preset,
+                preset,
                 text,
                 cfg.max_steps,
                 seed=cfg.seed * 1000 + i * 100 + k,
                 rerun=cfg.rerun,
+                perception=shared,
             )
             records.append(rec)
             times.extend(t)
@@ -163,7 +173,7 @@ def run_eval(
         for k in ("success", "spl", "soft_spl", "dtg_m", "steps")
     }
     return {
-        "preset": cfg.preset,
+        "preset": preset.name,
         "seed": cfg.seed,
         "scenes": cfg.scenes,
         "episodes_per_scene": cfg.episodes_per_scene,
@@ -187,7 +197,11 @@ def run_eval(
             else None
         ),
         "commit": git_commit(),
-        "perception": "simulator semantic sensor with its seeded noise model (stand-in for GroundingDINO/SAM/CLIP)",
+        "perception": (
+            "models: " + ", ".join(preset.perception.model_refs())
+            if isinstance(preset.perception, ModelPerceptionConfig)
+            else "simulator semantic sensor with its seeded noise model (stand-in for GroundingDINO/SAM/CLIP)"
+        ),
         "records": [asdict(r) for r in records],
     }
 

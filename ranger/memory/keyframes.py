@@ -5,6 +5,10 @@ past `max_keyframes`. When full, the most redundant keyframe is dropped: the one
 pose is closest to another kept keyframe (distance = translation in meters + 0.5 m per
 radian of viewing-direction change), ties going to the older one. What it contributed to
 the grids and the object map stays there; only its thumbnail, points and embedding go.
+
+With keep_images (the model presets), a keyframe also keeps its RGB at image_width_px and
+its point map, so that a later goal the detector was never prompted with can be looked for
+in the memory without moving (about 0.5 MB a keyframe at 320 px).
 """
 
 from __future__ import annotations
@@ -15,13 +19,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ranger.geometry.base import PointMap
 from ranger.perception.base import Detection
 
 
 @dataclass(frozen=True, eq=False)
 class Keyframe:
     """A keyframe: small RGB thumbnail, pose, confident world points (subsampled, meters),
-    image embedding and the detections made on it."""
+    image embedding, the detections made on it and the queries the detector was prompted
+    with; image and point_map only when the memory keeps images."""
 
     index: int
     frame_index: int
@@ -30,13 +36,21 @@ class Keyframe:
     points_world: np.ndarray
     embedding: np.ndarray
     detections: tuple[Detection, ...]
+    prompted: frozenset[str] = frozenset()
+    image: np.ndarray | None = None
+    point_map: PointMap | None = None
 
 
 @dataclass(frozen=True)
 class MemoryConfig:
+    """Bound on the bank, thumbnail size (px), points kept per keyframe, and whether the
+    RGB (at image_width_px) and point map are kept for detecting new goals later."""
+
     max_keyframes: int = 300
     thumbnail_px: tuple[int, int] = (80, 60)
     points_per_keyframe: int = 1500
+    keep_images: bool = False
+    image_width_px: int = 320
 
 
 def pose_distance(a: np.ndarray, b: np.ndarray) -> float:
@@ -71,6 +85,13 @@ class KeyframeMemory:
         self._next = max(self._next, kf.index + 1)
         if len(self._kfs) > self.config.max_keyframes:
             self._drop_most_redundant()
+
+    def update(self, kf: Keyframe) -> None:
+        """Put kf in place of the kept keyframe with the same index (if it is still kept)."""
+        for i, k in enumerate(self._kfs):
+            if k.index == kf.index:
+                self._kfs[i] = kf
+                return
 
     def _drop_most_redundant(self) -> None:
         T = np.stack([k.T_world_cam for k in self._kfs])

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from ranger.envs.base import Frame
+from ranger.geometry.base import PointMap
 
 
 @dataclass(frozen=True, eq=False)
@@ -26,10 +27,22 @@ class Detector(Protocol):
     def detect(self, frame: Frame, queries: Sequence[str]) -> list[Detection]: ...
 
 
-class Segmenter(Protocol):
-    """Image + boxes -> one boolean mask (H, W) per detection."""
+@runtime_checkable
+class BatchDetector(Detector, Protocol):
+    """A detector that also takes several frames per call (the model detectors)."""
 
-    def segment(self, frame: Frame, detections: Sequence[Detection]) -> list[np.ndarray]: ...
+    def detect_many(
+        self, frames: Sequence[Frame], queries: Sequence[str]
+    ) -> list[list[Detection]]: ...
+
+
+class Segmenter(Protocol):
+    """Image + boxes -> one boolean mask (H, W) per detection. point_map is the frame's
+    dense geometry when the geometry backend has one (segmenters may use it or not)."""
+
+    def segment(
+        self, frame: Frame, detections: Sequence[Detection], point_map: PointMap | None = None
+    ) -> list[np.ndarray]: ...
 
 
 class Embedder(Protocol):
@@ -51,7 +64,27 @@ class Embedder(Protocol):
         ...
 
 
+@dataclass(frozen=True)
+class Perception:
+    """The three perception parts a navigator is built from."""
+
+    detector: Detector
+    segmenter: Segmenter
+    embedder: Embedder
+
+
 def normalize(v: np.ndarray) -> np.ndarray:
     """Rows scaled to unit length (zero rows stay zero)."""
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     return np.where(n > 0, v / np.maximum(n, 1e-12), 0.0)
+
+
+def pixel_box(box: tuple[float, float, float, float], W: int, H: int) -> tuple[int, int, int, int]:
+    """Integer pixel bounds [x0, x1) x [y0, y1) of a float box, clipped to the image."""
+    x0, y0, x1, y1 = box
+    return (
+        int(np.clip(np.floor(x0), 0, W)),
+        int(np.clip(np.floor(y0), 0, H)),
+        int(np.clip(np.ceil(x1), 0, W)),
+        int(np.clip(np.ceil(y1), 0, H)),
+    )

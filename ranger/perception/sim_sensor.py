@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
@@ -34,7 +34,8 @@ import numpy as np
 from ranger.envs.base import Frame
 from ranger.envs.sim.categories import ALL_CATEGORIES, STRUCTURE_CATEGORIES, RoomType
 from ranger.envs.sim.env import SimPrivileged
-from ranger.perception.base import Detection, normalize
+from ranger.geometry.base import PointMap
+from ranger.perception.base import Detection, Perception, normalize
 from ranger.perception.text_encoder import MiniLMTextEncoder
 
 #: plausible confusions of the semantic sensor: true category -> {reported: weight}
@@ -214,8 +215,11 @@ class SimMaskSegmenter:
     def __init__(self, privileged: SimPrivileged) -> None:
         self._sem = _Semantics(privileged)
 
-    def segment(self, frame: Frame, detections: Sequence[Detection]) -> list[np.ndarray]:
-        """Like SAM prompted with a box: the instance whose image extent best fits the box."""
+    def segment(
+        self, frame: Frame, detections: Sequence[Detection], point_map: PointMap | None = None
+    ) -> list[np.ndarray]:
+        """Like SAM prompted with a box: the instance whose image extent best fits the box
+        (point_map is not needed)."""
         inst, _ = self._sem.instances(frame)
         masks = []
         for d in detections:
@@ -308,3 +312,20 @@ class SimEmbedder:
         if not masks:
             return np.zeros((0, self.dim), dtype=np.float32)
         return np.stack([self._mean(inst[m]) for m in masks])
+
+
+@dataclass(frozen=True)
+class SimPerceptionConfig:
+    """The simulator's semantic sensor as the perception ("sim"): its noise model."""
+
+    noise: SimDetectorNoise = field(default_factory=SimDetectorNoise)
+
+    def setup(
+        self, privileged: SimPrivileged, text: MiniLMTextEncoder, seed: int = 0
+    ) -> Perception:
+        """Detector, segmenter and embedder bound to one simulator."""
+        return Perception(
+            SimSemanticDetector(privileged, text, self.noise, seed=seed),
+            SimMaskSegmenter(privileged),
+            SimEmbedder(privileged, text),
+        )
