@@ -13,10 +13,8 @@ import numpy as np
 import torch
 
 from ranger.envs.base import Frame
-from ranger.perception.base import Detection
-from ranger.perception.models.boxes import cxcywh_to_xyxy, select_detections
-from ranger.perception.models.config import DetectorConfig
-from ranger.perception.models.loading import RuntimeConfig, load_model, load_pretrained
+from ranger.perception.models.boxes import cxcywh_to_xyxy
+from ranger.perception.models.zero_shot import ZeroShotDetector
 
 
 def build_prompt(queries: Sequence[str]) -> tuple[str, list[tuple[int, int]]]:
@@ -44,26 +42,12 @@ def token_query_matrix(
     return m
 
 
-class GroundingDinoDetector:
+class GroundingDinoDetector(ZeroShotDetector):
     """Detector protocol over GroundingDinoForObjectDetection (default grounding-dino-tiny)."""
 
-    def __init__(self, config: DetectorConfig, runtime: RuntimeConfig) -> None:
-        from transformers import AutoModelForZeroShotObjectDetection, AutoProcessor
-
-        self.config = config
-        self.runtime = runtime
-        self._processor = load_pretrained(AutoProcessor, config.model, runtime)
-        self._model = load_model(AutoModelForZeroShotObjectDetection, config.model, runtime)
-        self._device = runtime.torch_device()
-        self._dtype = runtime.torch_dtype()
-
-    def detect(self, frame: Frame, queries: Sequence[str]) -> list[Detection]:
-        return self.detect_many([frame], queries)[0]
-
-    def detect_many(self, frames: Sequence[Frame], queries: Sequence[str]) -> list[list[Detection]]:
-        """Detections for several frames, runtime.batch_size images per forward pass."""
-        if not queries:
-            return [[] for _ in frames]
+    def _score_boxes(
+        self, frames: Sequence[Frame], queries: Sequence[str]
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
         prompt, spans = build_prompt(queries)
         tok = self._processor.tokenizer(prompt, return_offsets_mapping=True)
         max_len = int(self._model.config.max_text_len)
@@ -72,32 +56,15 @@ class GroundingDinoDetector:
                 f"the detector prompt has {len(tok['input_ids'])} tokens, the model takes {max_len}; use fewer or shorter queries"
             )
         owner = torch.from_numpy(token_query_matrix(tok["offset_mapping"], spans, max_len))
-        out: list[list[Detection]] = []
-        bs = max(1, self.runtime.batch_size)
-        for i in range(0, len(frames), bs):
-            chunk = frames[i : i + bs]
-            inputs = self._processor(
-                images=[f.rgb for f in chunk], text=[prompt] * len(chunk), return_tensors="pt"
-            ).to(self._device)
-            inputs["pixel_values"] = inputs["pixel_values"].to(self._dtype)
-            with torch.no_grad():
-                res = self._model(**inputs)
-            probs = res.logits.float().sigmoid().cpu()  # (B, boxes, max_len)
-            L = probs.shape[-1]
-            # a query's score: its best token
-            per_query = (probs[..., None, :L] * owner[None, None, :, :L]).amax(-1)
-            for f, pq, boxes in zip(chunk, per_query, res.pred_boxes.float().cpu(), strict=True):
-                xyxy = cxcywh_to_xyxy(boxes.numpy(), f.width, f.height)
-                out.append(
-                    select_detections(
-                        xyxy,
-                        pq.numpy(),
-                        queries,
-                        f.width,
-                        f.height,
-                        self.config.box_threshold,
-                        self.config.nms_iou,
-                        self.config.max_detections,
-                    )
-                )
-        return out
+        res = self._model(
+            **self._inputs(images=[f.rgb for f in frames], text=[prompt] * len(frames))
+        )
+        probs = res.logits.float().sigmoid().cpu()  # (B, boxes, max_len)
+        L = probs.shape[-1]
+        # a query's score: its best token
+        per_query = (probs[..., None, :L] * owner[None, None, :, :L]).amax(-1)
+        boxes = res.pred_boxes.float().cpu().numpy()
+        return [
+            (cxcywh_to_xyxy(b, f.width, f.height), pq.numpy())
+            for f, pq, b in zip(frames, per_query, boxes, strict=True)
+        ]
