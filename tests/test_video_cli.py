@@ -171,7 +171,8 @@ def test_models_fetch_checks_folders_and_names_what_is_missing(tmp_path: Path, t
 def test_eval_of_a_model_preset_offline_without_weights(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     monkeypatch.setenv("HF_HUB_CACHE", str(tmp_path / "empty-cache"))
     res = CliRunner().invoke(
-        app, ["eval", "--preset", "paper", "--offline", "--scenes", "1", "--episodes-per-scene", "1"]
+        app,
+        ["eval", "--preset", "paper", "--offline", "--scenes", "1", "--episodes-per-scene", "1"],
     )
     assert res.exit_code == 2
     assert "offline mode is on" in res.output and "ranger models fetch --preset paper" in res.output
