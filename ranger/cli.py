@@ -521,6 +521,22 @@ def bench_perception(
         _write_json(json_out, [asdict(r) for r in rows])
 
 
+@bench_app.command("http-bridge")
+def bench_http_bridge(
+    scene_seed: Annotated[int, typer.Option(help="Scene of the episode.")] = 0,
+    max_steps: Annotated[int, typer.Option(help="Step limit of the episode.")] = 100,
+    width: WidthOpt = 640,
+    height: HeightOpt = 480,
+) -> None:
+    """Loop rate of one episode over the HTTP robot bridge on 127.0.0.1 against the same
+    episode in-process."""
+    from ranger.envs.robot.bench import format_http_table, run_http_bench
+
+    if max_steps < 1:
+        raise _fail("max_steps must be >= 1")
+    typer.echo(format_http_table(run_http_bench(scene_seed, max_steps, width, height)))
+
+
 def main() -> None:
     try:
         app()

@@ -20,9 +20,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from types import MappingProxyType
+from typing import Protocol
 
+from ranger.envs.base import Environment
 from ranger.envs.sim.categories import DISTRACTOR_CATEGORIES, OBJECTNAV_CATEGORIES
 from ranger.envs.sim.env import SimEnv
+from ranger.geometry.depth_pose import DepthPoseGeometry, DepthPoseSource
 from ranger.geometry.privileged import PrivilegedGeometry, PrivilegedGeometryConfig
 from ranger.navigator import Navigator, NavigatorConfig, NavigatorSettings
 from ranger.perception.base import Perception
@@ -31,6 +34,10 @@ from ranger.perception.models.loading import DeviceChoice
 from ranger.perception.sim_sensor import SimPerceptionConfig
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.planning.high_level import FrontierChoice, PlannerConfig
+
+
+class RobotWithDepth(Environment, DepthPoseSource, Protocol):
+    """A robot environment that also serves depth and odometry per frame."""
 
 
 class GeometryKind(StrEnum):
@@ -149,4 +156,31 @@ def build_sim_navigator(
     cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
     return Navigator(
         env, geometry, perception.detector, perception.segmenter, perception.embedder, cfg
+    )
+
+
+def build_robot_navigator(
+    preset: Preset,
+    env: RobotWithDepth,
+    perception: Perception | None = None,
+    seed: int = 0,
+) -> Navigator:
+    """A navigator for a real robot that serves depth and odometry (e.g. over the HTTP
+    bridge). Perception comes from the preset's models unless given; the simulator's
+    semantic sensor does not exist on a robot, so sim presets need perception passed in."""
+    if perception is None:
+        if not isinstance(preset.perception, ModelPerceptionConfig):
+            raise ValueError(
+                f"preset {preset.name!r} perceives through the simulator's semantic sensor, which a robot does not have; use a model preset such as 'paper'"
+            )
+        perception = preset.perception.setup()
+    intr = env.intrinsics
+    if intr is None:
+        env.observe()  # an unannounced camera is sized from its first frame
+        intr = env.intrinsics
+    assert intr is not None
+    geometry = DepthPoseGeometry(env, intr, env.camera_height_m, preset.geometry_config)
+    cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
+    return Navigator(
+        env, geometry, perception.detector, perception.segmenter, perception.embedder, cfg, intr
     )

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ranger.envs.base import Haltable
 from ranger.navigator import (
     MAX_QUERY_CHARS,
     Navigator,
@@ -151,6 +152,7 @@ class RobotSession:
             self._listener = on_event
             yield event
         finally:
+            self._halt()
             self._listener = None
             self._running = None
             self._cancel = None
@@ -263,8 +265,18 @@ class RobotSession:
         self.stop()
         if not self._motion.acquire(timeout=-1 if timeout_s is None else timeout_s):
             return False
-        self._motion.release()
+        try:
+            self._halt()
+        finally:
+            self._motion.release()
         return True
+
+    def _halt(self) -> None:
+        env = self.navigator.env
+        if isinstance(env, Haltable):
+            # a real robot is brought to rest whenever a call ends: done, cancelled,
+            # failed or shut down (the simulator always ends a step at rest)
+            env.halt()
 
     # -- read-only ---------------------------------------------------------------------------
     def objects(

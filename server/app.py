@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mcp.server.mcpserver import MCPServer
 
@@ -14,6 +14,10 @@ import tools
 from ranger.session import RobotSession, SafetyLimits
 from server.settings import ServerSettings
 from tools._common import AppState
+
+if TYPE_CHECKING:
+    from ranger.navigator import Navigator
+    from ranger.presets import Preset
 
 log = logging.getLogger("ranger.server")
 
@@ -25,16 +29,32 @@ a query is likely to be; get_observation shows the camera view."""
 
 
 def build_session(settings: ServerSettings) -> RobotSession:
-    """The built-in simulator and a navigator from the settings' preset."""
+    """A navigator from the settings' preset on the built-in simulator, or on the robot at
+    settings.robot_url (HTTP robot bridge)."""
+    from ranger.viz.rerun_log import RerunLogger, RerunTarget
+
+    preset = settings.nav_preset()
+    limits = SafetyLimits(settings.max_steps, settings.max_motion_calls, settings.dry_run)
+    if settings.robot_url is not None:
+        nav, where = _robot_navigator(settings, preset)
+    else:
+        nav, where = _sim_navigator(settings, preset)
+    target = RerunTarget.parse(settings.rerun)
+    if target.enabled:
+        # the subscription keeps the logger alive; rerun flushes it when the process exits
+        RerunLogger(target, "ranger-server").attach(nav)
+    log.info("robot ready: %s, preset %s, limits %s", where, preset.name, limits)
+    return RobotSession(nav, limits)
+
+
+def _sim_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator, str]:
     from ranger.envs.sim.config import CameraConfig, SceneConfig, SimConfig
     from ranger.envs.sim.env import SimEnv, SimWorld
     from ranger.envs.sim.generator import generate_scene
     from ranger.envs.sim.scene_io import load_scene
     from ranger.perception.text_encoder import MiniLMTextEncoder
     from ranger.presets import build_sim_navigator
-    from ranger.viz.rerun_log import RerunLogger, RerunTarget
 
-    preset = settings.nav_preset()
     scene = (
         load_scene(settings.scene_file)
         if settings.scene_file is not None
@@ -44,19 +64,21 @@ def build_session(settings: ServerSettings) -> RobotSession:
     env = SimEnv(world, seed=settings.start_seed)
     env.reset()
     nav = build_sim_navigator(preset, env, MiniLMTextEncoder(), seed=settings.start_seed)
-    limits = SafetyLimits(settings.max_steps, settings.max_motion_calls, settings.dry_run)
-    target = RerunTarget.parse(settings.rerun)
-    if target.enabled:
-        # the subscription keeps the logger alive; rerun flushes it when the process exits
-        RerunLogger(target, "ranger-server").attach(nav)
-    log.info(
-        "robot ready: scene %s (%d rooms), preset %s, limits %s",
-        scene.name,
-        len(scene.rooms),
-        preset.name,
-        limits,
-    )
-    return RobotSession(nav, limits)
+    return nav, f"simulated scene {scene.name} ({len(scene.rooms)} rooms)"
+
+
+def _robot_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator, str]:
+    from ranger.envs.robot.http_env import HttpRobotConfig, HttpRobotEnv
+    from ranger.presets import build_robot_navigator
+
+    assert settings.robot_url is not None
+    robot = HttpRobotEnv(HttpRobotConfig(settings.robot_url, mode=settings.robot_mode))
+    try:
+        nav = build_robot_navigator(preset, robot, seed=settings.start_seed)
+    except Exception:
+        robot.close()
+        raise
+    return nav, f"{robot.info.name} at {settings.robot_url}"
 
 
 def build_server(

@@ -36,6 +36,13 @@ def serve(
     width: Annotated[int | None, typer.Option(help="Camera width, pixels.")] = None,
     height: Annotated[int | None, typer.Option(help="Camera height, pixels.")] = None,
     preset: Annotated[str | None, typer.Option(help="Navigation preset.")] = None,
+    robot_url: Annotated[
+        str | None,
+        typer.Option(help="A robot behind the HTTP robot bridge instead of the simulator."),
+    ] = None,
+    robot_mode: Annotated[
+        str | None, typer.Option(help="Robot bridge: 'action' (its step API) or 'velocity'.")
+    ] = None,
     detector_model: Annotated[
         str | None, typer.Option(help="Model presets: detector hub id or folder.")
     ] = None,
@@ -85,6 +92,8 @@ def serve(
             width=width,
             height=height,
             preset=preset,
+            robot_url=robot_url,
+            robot_mode=robot_mode,
             detector_model=detector_model,
             segmenter_model=segmenter_model,
             embedder_model=embedder_model,

@@ -38,6 +38,8 @@ class ServerSettings:
     width: int = 640
     height: int = 480
     preset: str = "privileged"
+    robot_url: str | None = None
+    robot_mode: str = "action"
     detector_model: str | None = None
     segmenter_model: str | None = None
     embedder_model: str | None = None
@@ -63,6 +65,12 @@ class ServerSettings:
         from ranger.viz.rerun_log import RerunTarget
 
         RerunTarget.parse(self.rerun)
+        if self.robot_mode not in ("action", "velocity"):
+            raise ValueError(f"robot_mode must be 'action' or 'velocity', got {self.robot_mode!r}")
+        if self.robot_url is not None and not self.robot_url.startswith(("http://", "https://")):
+            raise ValueError(
+                f"robot_url must start with http:// or https://, got {self.robot_url!r}"
+            )
         if not 0 < self.port < 65536:
             raise ValueError(f"port {self.port} is not a TCP port")
         if self.transport == Transport.HTTP and not is_loopback(self.host) and not self.token:

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ranger.envs.sim.agent import AgentState
+from ranger.envs.sim.env import SimWorld
 from ranger.envs.sim.materials import BASE_MATERIALS
 from ranger.envs.sim.scene import Scene, SceneObject, vec3
+from ranger.envs.sim.views import look_at_object
 
 
 def box_room_scene(size: tuple[float, float, float] = (4.0, 3.0, 2.5)) -> Scene:
@@ -45,3 +50,11 @@ def box_room_scene(size: tuple[float, float, float] = (4.0, 3.0, 2.5)) -> Scene:
         (),
         "box-room",
     )
+
+
+def easy_start(world: SimWorld, category: str) -> AgentState:
+    """In the object's room, 1.3-3.2 m away, facing away from it (the look-around finds it)."""
+    obj = world.scene.objects_of(category)[0]
+    view = look_at_object(world, obj)
+    assert view is not None
+    return AgentState(view.x_m, view.y_m, view.yaw_rad + math.pi)

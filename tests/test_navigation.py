@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from ranger.envs.base import Action
-from ranger.envs.sim.agent import AgentState
 from ranger.envs.sim.config import CameraConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.views import look_at_object
@@ -25,6 +24,7 @@ from ranger.perception.sim_sensor import (
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import PRESETS, Preset, build_sim_navigator, get_preset
 from ranger.viz.maps import MAX_SIDE_PX, render_nav_map, render_value_map
+from tests.helpers import easy_start
 
 
 @pytest.fixture(scope="module")
@@ -80,14 +80,6 @@ def test_semantic_sensor(world: SimWorld, text: MiniLMTextEncoder) -> None:
         clean.detect(frame, ["bed"])
 
 
-def _easy_start(world: SimWorld, category: str) -> AgentState:
-    """In the object's room, 1.3-3.2 m away, facing away from it (the look-around finds it)."""
-    obj = world.scene.objects_of(category)[0]
-    view = look_at_object(world, obj)
-    assert view is not None
-    return AgentState(view.x_m, view.y_m, view.yaw_rad + math.pi)
-
-
 @pytest.mark.parametrize("name", list(PRESETS))
 def test_one_episode_per_preset(
     world: SimWorld,
@@ -101,7 +93,7 @@ def test_one_episode_per_preset(
         # the plumbing with tiny random models (their detections are meaningless)
         preset = tiny_preset(preset)
     env = SimEnv(world, seed=0)
-    env.reset(_easy_start(world, "bed"))
+    env.reset(easy_start(world, "bed"))
     nav = build_sim_navigator(preset, env, text)
     events = []
     nav.subscribe(events.append)
@@ -129,7 +121,7 @@ def test_one_episode_per_preset(
 
 
 def test_go_to_point_and_object(world: SimWorld, text: MiniLMTextEncoder) -> None:
-    start = _easy_start(world, "bed")
+    start = easy_start(world, "bed")
     env = SimEnv(world, seed=0)
     env.reset(start)
     nav = build_sim_navigator(get_preset("privileged"), env, text)

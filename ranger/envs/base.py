@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -70,3 +70,11 @@ class Environment(Protocol):
     def act(self, action: Action) -> None:
         """Execute one discrete action (blocking until it is done)."""
         ...
+
+
+@runtime_checkable
+class Haltable(Protocol):
+    """An environment that can be brought to rest at once (real robots): halt() sends stop
+    and returns False when the stop could not be delivered."""
+
+    def halt(self) -> bool: ...
