@@ -8,7 +8,9 @@ checked before anything moves: a rejected call leaves the robot and the maps as 
 from __future__ import annotations
 
 import math
+import secrets
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -49,17 +51,30 @@ class SafetyLimits:
     """Bounds a user sets on what callers may make the robot do.
 
     max_steps_per_call: most actions one motion call may take; max_motion_calls: most motion
-    calls over the session's life (None: unbounded); dry_run: motion calls only plan."""
+    calls over the session's life (None: unbounded); dry_run: motion calls only plan;
+    confirm_motion: a motion call first returns its plan and a token, and moves only when
+    called again with the same arguments and that token (valid confirm_ttl_s, once)."""
 
     max_steps_per_call: int = 500
     max_motion_calls: int | None = None
     dry_run: bool = False
+    confirm_motion: bool = False
+    confirm_ttl_s: float = 120.0
 
     def __post_init__(self) -> None:
         if self.max_steps_per_call < 1:
             raise ValueError(f"max_steps_per_call must be >= 1, got {self.max_steps_per_call}")
         if self.max_motion_calls is not None and self.max_motion_calls < 0:
             raise ValueError(f"max_motion_calls must be >= 0, got {self.max_motion_calls}")
+
+
+@dataclass(frozen=True)
+class ConfirmationRequest:
+    """A gated motion call's answer: what it would do, and the token that lets it move."""
+
+    preview: PlanPreview
+    token: str
+    expires_in_s: float
 
 
 @dataclass(frozen=True)
@@ -118,6 +133,7 @@ class RobotSession:
         self._running: str | None = None
         self._cancel: threading.Event | None = None
         self._calls = 0
+        self._tokens: dict[str, tuple[str, float]] = {}
         self._listener: Callable[[StepEvent], None] | None = None
         navigator.subscribe(self._forward)
 
@@ -168,6 +184,29 @@ class RobotSession:
             raise SessionError(f"max_steps {max_steps} is over this server's limit of {lim}")
         return max_steps
 
+    def _confirmed(self, call: str, token: str | None) -> bool:
+        """Whether this call may move: no gate, or the token issued for this very call
+        (same arguments), unexpired; a token works once."""
+        if not self.limits.confirm_motion:
+            return True
+        now = time.monotonic()
+        self._tokens = {k: v for k, v in self._tokens.items() if v[1] > now}
+        issued = self._tokens.get(call)
+        if token is None or issued is None or not secrets.compare_digest(issued[0], token):
+            return False
+        del self._tokens[call]
+        return True
+
+    def _ask(self, call: str, preview: PlanPreview) -> ConfirmationRequest:
+        """The plan and this call's token (the one already issued while it is valid, so a
+        repeated ask or a wrong token does not void what a person was shown)."""
+        now = time.monotonic()
+        issued = self._tokens.get(call)
+        if issued is None or issued[1] <= now:
+            issued = (secrets.token_urlsafe(9), now + self.limits.confirm_ttl_s)
+            self._tokens[call] = issued
+        return ConfirmationRequest(preview, issued[0], issued[1] - now)
+
     def _count_call(self) -> None:
         cap = self.limits.max_motion_calls
         if cap is not None and self._calls >= cap:
@@ -180,16 +219,21 @@ class RobotSession:
         max_steps: int | None = None,
         on_event: Callable[[StepEvent], None] | None = None,
         cancel: threading.Event | None = None,
-    ) -> NavResult | PlanPreview:
-        """Explore and approach until the query is found (a PlanPreview in dry-run mode).
+        confirm: str | None = None,
+    ) -> NavResult | PlanPreview | ConfirmationRequest:
+        """Explore and approach until the query is found (a PlanPreview in dry-run mode, a
+        ConfirmationRequest when motion must be confirmed and confirm is not its token).
 
         cancel: this call's own stop event; once set (before or during the call) no further
         action is taken."""
         query = check_query(query)
         steps = self._check_steps(max_steps)
-        with self._motion_call(f"find_object({query!r})", on_event, cancel) as stop:
+        name = f"find_object({query!r})"
+        with self._motion_call(name, on_event, cancel) as stop:
             if self.limits.dry_run:
                 return self.navigator.preview(query=query)
+            if not self._confirmed(f"{name}, {max_steps}", confirm):
+                return self._ask(f"{name}, {max_steps}", self.navigator.preview(query=query))
             self._count_call()
             return self.navigator.find(query, steps, stop)
 
@@ -199,15 +243,20 @@ class RobotSession:
         max_steps: int | None = None,
         on_event: Callable[[StepEvent], None] | None = None,
         cancel: threading.Event | None = None,
-    ) -> NavResult | PlanPreview:
-        """Go to an object id, a label or a map point (a PlanPreview in dry-run mode)."""
+        confirm: str | None = None,
+    ) -> NavResult | PlanPreview | ConfirmationRequest:
+        """Go to an object id, a label or a map point (a PlanPreview in dry-run mode, a
+        ConfirmationRequest as for find)."""
         steps = self._check_steps(max_steps)
         if isinstance(target, str):
             target = check_query(target)
-        with self._motion_call(f"navigate_to({target!r})", on_event, cancel) as stop:
+        name = f"navigate_to({target!r})"
+        with self._motion_call(name, on_event, cancel) as stop:
             self._check_target(target)
             if self.limits.dry_run:
                 return self.navigator.preview(target=target)
+            if not self._confirmed(f"{name}, {max_steps}", confirm):
+                return self._ask(f"{name}, {max_steps}", self.navigator.preview(target=target))
             self._count_call()
             try:
                 return self.navigator.go_to(target, steps, stop)

@@ -34,7 +34,12 @@ def build_session(settings: ServerSettings) -> RobotSession:
     from ranger.viz.rerun_log import RerunLogger, RerunTarget
 
     preset = settings.nav_preset()
-    limits = SafetyLimits(settings.max_steps, settings.max_motion_calls, settings.dry_run)
+    limits = SafetyLimits(
+        settings.max_steps,
+        settings.max_motion_calls,
+        settings.dry_run,
+        confirm_motion=settings.confirm_motion,
+    )
     if settings.robot_url is not None:
         nav, where = _robot_navigator(settings, preset)
     else:
@@ -69,16 +74,30 @@ def _sim_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator,
 
 def _robot_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator, str]:
     from ranger.envs.robot.http_env import HttpRobotConfig, HttpRobotEnv
+    from ranger.envs.robot.rosbridge_env import RosbridgeConfig, RosbridgeEnv, RosTopics
     from ranger.presets import build_robot_navigator
 
-    assert settings.robot_url is not None
-    robot = HttpRobotEnv(HttpRobotConfig(settings.robot_url, mode=settings.robot_mode))
+    url = settings.robot_url
+    assert url is not None
+    robot: HttpRobotEnv | RosbridgeEnv
+    if url.startswith(("ws://", "wss://")):
+        topics = RosTopics(
+            settings.ros_image_topic,
+            settings.ros_image_type,
+            settings.ros_depth_topic or None,
+            settings.ros_odom_topic or None,
+            settings.ros_cmd_vel_topic,
+            settings.ros_cmd_vel_type,
+        )
+        robot = RosbridgeEnv(RosbridgeConfig(url, topics))
+    else:
+        robot = HttpRobotEnv(HttpRobotConfig(url, mode=settings.robot_mode))
     try:
         nav = build_robot_navigator(preset, robot, seed=settings.start_seed)
     except Exception:
         robot.close()
         raise
-    return nav, f"{robot.info.name} at {settings.robot_url}"
+    return nav, f"robot at {url}"
 
 
 def build_server(

@@ -38,7 +38,9 @@ def serve(
     preset: Annotated[str | None, typer.Option(help="Navigation preset.")] = None,
     robot_url: Annotated[
         str | None,
-        typer.Option(help="A robot behind the HTTP robot bridge instead of the simulator."),
+        typer.Option(
+            help="A robot instead of the simulator: http://HOST:PORT (robot bridge) or ws://HOST:9090 (rosbridge)."
+        ),
     ] = None,
     robot_mode: Annotated[
         str | None, typer.Option(help="Robot bridge: 'action' (its step API) or 'velocity'.")
@@ -65,6 +67,13 @@ def serve(
     ] = None,
     dry_run: Annotated[
         bool | None, typer.Option("--dry-run/--no-dry-run", help="Motion tools only plan.")
+    ] = None,
+    confirm_motion: Annotated[
+        bool | None,
+        typer.Option(
+            "--confirm-motion/--no-confirm-motion",
+            help="Motion tools return their plan and a token first; they move when called again with it.",
+        ),
     ] = None,
     output_dir: Annotated[Path | None, typer.Option(help="Folder for server outputs.")] = None,
     rerun: Annotated[
@@ -102,6 +111,7 @@ def serve(
             max_steps=max_steps,
             max_motion_calls=max_motion_calls,
             dry_run=dry_run,
+            confirm_motion=confirm_motion,
             output_dir=output_dir,
             rerun=rerun,
         )

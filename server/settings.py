@@ -25,7 +25,8 @@ class ServerSettings:
 
     Environment: the built-in simulator on a generated apartment (scene_seed, rooms) or a
     scene file; width / height: camera pixels; start_seed: the robot's random start pose.
-    Limits: max_steps (per motion call), max_motion_calls, dry_run. output_dir: where each
+    Limits: max_steps (per motion call), max_motion_calls, dry_run, confirm_motion (a
+    motion call returns its plan and a token first, and moves when called again with it). output_dir: where each
     motion call leaves a PNG of the map (None: nowhere). Model presets (paper): the
     detector / segmenter / embedder model ids or folders, offline mode and device. rerun: off, save:PATH.rrd, spawn or
     connect:ADDR (a recording of everything the navigator does). Transport: stdio, or
@@ -40,6 +41,12 @@ class ServerSettings:
     preset: str = "privileged"
     robot_url: str | None = None
     robot_mode: str = "action"
+    ros_image_topic: str = "/camera/color/image_raw/compressed"
+    ros_image_type: str = "sensor_msgs/CompressedImage"
+    ros_depth_topic: str = "/camera/depth/image_raw"
+    ros_odom_topic: str = "/odom"
+    ros_cmd_vel_topic: str = "/cmd_vel"
+    ros_cmd_vel_type: str = "geometry_msgs/Twist"
     detector_model: str | None = None
     segmenter_model: str | None = None
     embedder_model: str | None = None
@@ -48,6 +55,7 @@ class ServerSettings:
     max_steps: int = 500
     max_motion_calls: int | None = None
     dry_run: bool = False
+    confirm_motion: bool = False
     output_dir: Path | None = Path("out/server")
     rerun: str = "off"
     transport: Transport = Transport.STDIO

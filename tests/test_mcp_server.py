@@ -353,6 +353,32 @@ async def test_dry_run_plans_without_moving(factory: Factory, tmp_path: Path) ->
     assert list(tmp_path.iterdir()) == []  # dry runs leave no map files
 
 
+async def test_confirmation_gate_before_moving(factory: Factory) -> None:
+    async with _client(factory, confirm_motion=True) as c:
+        args = {"query": "bed", "max_steps": 3}
+        r = await c.call_tool("find_object", args)
+        res = r.structured_content
+        assert not r.is_error and res is not None and res["stop_reason"] == "needs_confirmation"
+        token = res["confirmation_token"]
+        assert token and res["steps"] == 0 and res["plan"] is not None
+        assert f"confirm={token!r}" in _text(r) and await _steps(c) == 0
+        # a wrong token, or the token with other arguments, moves nothing
+        for bad in ({**args, "confirm": "nope"}, {**args, "max_steps": 4, "confirm": token}):
+            r = await c.call_tool("find_object", bad)
+            assert r.structured_content is not None
+            assert r.structured_content["stop_reason"] == "needs_confirmation"
+        assert await _steps(c) == 0
+        r = await c.call_tool("find_object", {**args, "confirm": token})
+        assert r.structured_content is not None
+        assert r.structured_content["stop_reason"] != "needs_confirmation"
+        assert await _steps(c) == 3
+        # a token works once
+        r = await c.call_tool("find_object", {**args, "confirm": token})
+        assert r.structured_content is not None
+        assert r.structured_content["stop_reason"] == "needs_confirmation"
+        assert await _steps(c) == 3
+
+
 async def test_motion_call_cap(factory: Factory) -> None:
     async with _client(factory, max_motion_calls=1) as c:
         r = await c.call_tool("find_object", {"query": "bed", "max_steps": 3})

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import anyio
 from mcp.server.mcpserver import Context
@@ -19,10 +19,20 @@ from mcp_types import CallToolResult, TextContent
 from pydantic import BaseModel, Field
 
 from ranger.navigator import NavResult, PlanPreview, StepEvent
-from ranger.session import ObjectReport, RobotSession, SessionError
+from ranger.session import ConfirmationRequest, ObjectReport, RobotSession, SessionError
 
 R = TypeVar("R")
 log = logging.getLogger("ranger.server")
+
+#: the motion tools' optional confirmation token (see SafetyLimits.confirm_motion)
+ConfirmArg = Annotated[
+    str | None,
+    Field(
+        description="The confirmation_token of a needs_confirmation answer to this same call "
+        "(only when the server asks for confirmation before moving).",
+        max_length=64,
+    ),
+]
 
 READ_ONLY = {"read_only_hint": True, "destructive_hint": False, "open_world_hint": False}
 MOVES = {"read_only_hint": False, "destructive_hint": False, "idempotent_hint": False}
@@ -41,7 +51,11 @@ def save_map(ctx: Context[Any], tool: str, out: object) -> str | None:
     """Write the navigation map after a motion call (atomically); returns the file's path.
     Dry runs write nothing; a disk error is logged, never allowed to lose the result."""
     state = ctx.request_context.lifespan_context
-    if not isinstance(state, AppState) or state.output_dir is None or isinstance(out, PlanPreview):
+    if (
+        not isinstance(state, AppState)
+        or state.output_dir is None
+        or isinstance(out, PlanPreview | ConfirmationRequest)
+    ):
         return None
     try:
         return _write_map(state, tool)
@@ -204,7 +218,8 @@ class NavigationResult(BaseModel):
 
     found: bool = Field(description="True when the robot stopped at the target.")
     stop_reason: str = Field(
-        description="reached, not_found, step_limit, unreachable, cancelled or dry_run."
+        description="reached, not_found, step_limit, unreachable, cancelled, dry_run or "
+        "needs_confirmation (call again with the same arguments and confirm=confirmation_token)."
     )
     object: ObjectInfo | None = Field(None, description="The object reached, if any.")
     distance_m: float | None = Field(
@@ -214,7 +229,12 @@ class NavigationResult(BaseModel):
     path_length_m: float = Field(description="Distance walked by this call, meters.")
     pose: PoseInfo | None = Field(None, description="Robot pose after the call.")
     dry_run: bool = Field(False, description="True when the server only planned (no motion).")
-    plan: PlanInfo | None = Field(None, description="Dry runs: what the robot would do.")
+    plan: PlanInfo | None = Field(
+        None, description="Dry runs and confirmation requests: what the robot would do."
+    )
+    confirmation_token: str | None = Field(
+        None, description="Pass as confirm, with the same arguments, to let this call move."
+    )
     map_file: str | None = Field(
         None, description="PNG of the robot's map after this call, on the server's disk."
     )
@@ -229,7 +249,8 @@ async def motion_tool(
     ctx: Context[Any],
     tool: str,
     call: Callable[
-        [RobotSession, Callable[[StepEvent], None], threading.Event], NavResult | PlanPreview
+        [RobotSession, Callable[[StepEvent], None], threading.Event],
+        NavResult | PlanPreview | ConfirmationRequest,
     ],
     max_steps: int | None,
     verb: str,
@@ -243,37 +264,48 @@ async def motion_tool(
         max_steps or session.limits.max_steps_per_call,
     )
     map_file = await in_thread(save_map, ctx, tool, out)
-    return navigation_result(session, out, verb, map_file)
+    return navigation_result(session, out, verb, map_file, tool)
 
 
 def navigation_result(
-    session: RobotSession, out: NavResult | PlanPreview, verb: str, map_file: str | None = None
+    session: RobotSession,
+    out: NavResult | PlanPreview | ConfirmationRequest,
+    verb: str,
+    map_file: str | None = None,
+    tool: str = "the tool",
 ) -> CallToolResult:
     """Structured result plus one line for a person to read."""
     pose = pose_info(session)
-    if isinstance(out, PlanPreview):
+    if isinstance(out, PlanPreview | ConfirmationRequest):
+        p = out if isinstance(out, PlanPreview) else out.preview
+        gated = isinstance(out, ConfirmationRequest)
         plan = PlanInfo(
-            mode=out.mode,
-            target=out.target,
-            target_xy_m=out.target_xy,
-            distance_m=None if out.distance_m is None else round(out.distance_m, 2),
-            reachable=out.reachable,
+            mode=p.mode,
+            target=p.target,
+            target_xy_m=p.target_xy,
+            distance_m=None if p.distance_m is None else round(p.distance_m, 2),
+            reachable=p.reachable,
         )
         res = NavigationResult(
             found=False,
-            stop_reason="dry_run",
+            stop_reason="needs_confirmation" if gated else "dry_run",
             steps=0,
             path_length_m=0.0,
             pose=pose,
-            dry_run=True,
+            dry_run=not gated,
             plan=plan,
+            confirmation_token=out.token if isinstance(out, ConfirmationRequest) else None,
         )
-        dist = f", {out.distance_m:.1f} m away" if out.distance_m is not None else ""
-        if out.mode == "none":
-            text = "Dry run (the robot did not move): nothing reachable to head for."
+        dist = f", {p.distance_m:.1f} m away" if p.distance_m is not None else ""
+        head = "Not moved yet" if gated else "Dry run (the robot did not move)"
+        if p.mode == "none":
+            text = f"{head}: nothing reachable to head for."
         else:
-            text = (
-                f"Dry run (the robot did not move): would head for {out.target} ({out.mode}){dist}."
+            text = f"{head}: would head for {p.target} ({p.mode}){dist}."
+        if isinstance(out, ConfirmationRequest):
+            text += (
+                f" To move, call {tool} again with the same arguments and "
+                f"confirm={out.token!r} (valid {out.expires_in_s:.0f} s)."
             )
         return structured(res, text)
     obj = None

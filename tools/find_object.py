@@ -9,7 +9,7 @@ from mcp_types import CallToolResult, ToolAnnotations
 from pydantic import Field
 
 from ranger.navigator import MAX_QUERY_CHARS
-from tools._common import MOVES, NavigationResult, motion_tool
+from tools._common import MOVES, ConfirmArg, NavigationResult, motion_tool
 
 DESCRIPTION = """Find an object by free-text description and drive the robot to it.
 
@@ -34,11 +34,12 @@ async def find_object(
         int | None,
         Field(description="Most actions this call may take (default: the server's limit).", ge=1),
     ] = None,
+    confirm: ConfirmArg = None,
 ) -> Annotated[CallToolResult, NavigationResult]:
     return await motion_tool(
         ctx,
         "find_object",
-        lambda session, on_event, stop: session.find(query, max_steps, on_event, stop),
+        lambda session, on_event, stop: session.find(query, max_steps, on_event, stop, confirm),
         max_steps,
         "Found",
     )

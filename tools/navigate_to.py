@@ -9,7 +9,7 @@ from mcp_types import CallToolResult, ToolAnnotations
 from pydantic import BaseModel, Field, StrictInt
 
 from ranger.navigator import MAX_QUERY_CHARS
-from tools._common import MOVES, NavigationResult, motion_tool
+from tools._common import MOVES, ConfirmArg, NavigationResult, motion_tool
 
 DESCRIPTION = """Drive the robot to something already on its map: an object id from
 list_objects, an object label (the best-matching mapped object), or a map point {x_m, y_m}
@@ -35,6 +35,7 @@ async def navigate_to(
         int | None,
         Field(description="Most actions this call may take (default: the server's limit).", ge=1),
     ] = None,
+    confirm: ConfirmArg = None,
 ) -> Annotated[CallToolResult, NavigationResult]:
     goal: int | str | tuple[float, float] = (
         (target.x_m, target.y_m) if isinstance(target, MapPoint) else target
@@ -42,7 +43,7 @@ async def navigate_to(
     return await motion_tool(
         ctx,
         "navigate_to",
-        lambda session, on_event, stop: session.go_to(goal, max_steps, on_event, stop),
+        lambda session, on_event, stop: session.go_to(goal, max_steps, on_event, stop, confirm),
         max_steps,
         "Reached",
     )

@@ -16,7 +16,9 @@ from collections.abc import Callable
 class Watchdog:
     """Calls on_trip() when armed and not kicked within timeout_s."""
 
-    def __init__(self, timeout_s: float, on_trip: Callable[[], None], poll_s: float = 0.05) -> None:
+    def __init__(
+        self, timeout_s: float, on_trip: Callable[[], object], poll_s: float = 0.05
+    ) -> None:
         if timeout_s <= 0:
             raise ValueError(f"watchdog timeout must be > 0 s, got {timeout_s}")
         self.timeout_s = timeout_s

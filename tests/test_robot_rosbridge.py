@@ -1,0 +1,156 @@
+"""The rosbridge environment against a fake rosbridge server on loopback (frames it
+publishes come from the simulator): finding an object directly and through the MCP
+server, stamped twists and raw images, a dropped connection, frames of the wrong size.
+Perception is the bridged simulator's semantic sensor, geometry the depth and odometry
+topics (see test_robot_http.py for why)."""
+
+from __future__ import annotations
+
+import asyncio
+import re
+import socket
+import time
+from collections.abc import Iterator
+
+import pytest
+from mcp import Client
+
+from ranger.camera import CameraIntrinsics
+from ranger.envs.base import Action
+from ranger.envs.robot.http_env import RobotConnectionError, RobotFrameError
+from ranger.envs.robot.motion import ActionProfile, MotionLimits
+from ranger.envs.robot.rosbridge_env import RosbridgeConfig, RosbridgeEnv, RosTopics
+from ranger.envs.sim.config import CameraConfig, SimConfig
+from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.navigator import StopReason
+from ranger.perception.sim_sensor import SimPerceptionConfig
+from ranger.perception.text_encoder import MiniLMTextEncoder
+from ranger.presets import build_robot_navigator, get_preset
+from ranger.session import RobotSession
+from server.app import build_server
+from server.settings import ServerSettings
+from tests.fake_rosbridge import FakeRosbridge
+from tests.helpers import easy_start
+
+# fast steps so that an episode takes seconds: 0.1 s a move or a turn
+FAST = ActionProfile(forward_m=0.25, turn_deg=30.0, linear_m_s=2.5, angular_rad_s=5.236)
+FAST_LIMITS = MotionLimits(max_linear_m_s=3.0, max_angular_rad_s=6.0)
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture()
+def fake(small_scene) -> Iterator[FakeRosbridge]:  # type: ignore[no-untyped-def]
+    world = SimWorld(small_scene, SimConfig(camera=CameraConfig(320, 240)))
+    env = SimEnv(world, seed=0)
+    env.reset(easy_start(world, "bed"))
+    f = FakeRosbridge(env, _port())
+    f.start()
+    yield f
+    f.stop()
+
+
+@pytest.fixture(scope="module")
+def text() -> MiniLMTextEncoder:
+    return MiniLMTextEncoder()
+
+
+def _env(fake: FakeRosbridge, **kw: object) -> RosbridgeEnv:
+    cfg = RosbridgeConfig(
+        fake.url,
+        intrinsics=fake.env.intrinsics,
+        camera_height_m=fake.env.camera_height_m,
+        profile=FAST,
+        limits=FAST_LIMITS,
+        **kw,  # type: ignore[arg-type]
+    )
+    return RosbridgeEnv(cfg)
+
+
+def _navigator(env: RosbridgeEnv, fake: FakeRosbridge, text: MiniLMTextEncoder):  # type: ignore[no-untyped-def]
+    perception = SimPerceptionConfig().setup(fake.env.privileged, text)
+    return build_robot_navigator(get_preset("privileged"), env, perception)
+
+
+def test_finds_an_object_over_rosbridge(fake: FakeRosbridge, text: MiniLMTextEncoder) -> None:
+    env = _env(fake)
+    try:
+        nav = _navigator(env, fake, text)
+        res = nav.find("bed", max_steps=150)
+        assert res.found and res.reason == StopReason.REACHED
+        st = fake.env.privileged.state
+        assert fake.env.world.geodesic_to_goal("bed", st.x_m, st.y_m) < 0.1
+        assert fake.advertised == {"/cmd_vel": "geometry_msgs/Twist"}
+        assert "/odom" in fake.subscriptions and "/camera/depth/image_raw" in fake.subscriptions
+    finally:
+        env.close()
+
+
+def test_stamped_twists_raw_images_and_bad_sizes(fake: FakeRosbridge) -> None:
+    topics = RosTopics(
+        image="/camera/image_raw",
+        image_type="sensor_msgs/Image",
+        cmd_vel_type="geometry_msgs/TwistStamped",
+    )
+    env = _env(fake, topics=topics)
+    try:
+        f0 = env.observe()
+        assert f0.rgb.shape == (240, 320, 3)
+        x0 = fake.env.privileged.state.x_m, fake.env.privileged.state.y_m
+        env.act(Action.MOVE_FORWARD)
+        f1 = env.observe()
+        assert f1.index == f0.index + 1
+        assert (fake.env.privileged.state.x_m, fake.env.privileged.state.y_m) != x0
+        assert all("header" in m and "twist" in m for m in fake.twists)
+        assert fake.zero_twists >= 1  # every command ends with a zero twist
+        depth, T = env.depth_and_pose(f1)
+        assert depth.shape == (240, 320) and abs(T[0, 3] - fake.env.privileged.state.x_m) < 1e-6
+    finally:
+        env.close()
+    wrong = CameraIntrinsics.from_hfov(640, 480, 79.0)
+    env = RosbridgeEnv(
+        RosbridgeConfig(fake.url, intrinsics=wrong, profile=FAST, limits=FAST_LIMITS)
+    )
+    try:
+        with pytest.raises(RobotFrameError, match="is 320x240, the camera is 640x480"):
+            env.observe()
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="image_type must be one of"):
+        RosTopics(image_type="sensor_msgs/PointCloud2")
+    with pytest.raises(RobotConnectionError, match=re.escape("no rosbridge at ws://127.0.0.1:1")):
+        RosbridgeEnv(RosbridgeConfig("ws://127.0.0.1:1", connect_timeout_s=1.0))
+
+
+def test_a_dropped_connection_fails_clearly(fake: FakeRosbridge) -> None:
+    env = _env(fake, frame_timeout_s=1.0)
+    try:
+        env.observe()
+        fake.stop()
+        time.sleep(0.3)
+        with pytest.raises(RobotConnectionError, match=re.escape(f"rosbridge at {fake.url}")):
+            env.act(Action.TURN_LEFT)
+            env.observe()
+    finally:
+        env.close()
+
+
+def test_mcp_server_finds_an_object_over_rosbridge(
+    fake: FakeRosbridge, text: MiniLMTextEncoder
+) -> None:
+    env = _env(fake)
+    session = RobotSession(_navigator(env, fake, text))
+
+    async def scenario() -> None:
+        async with Client(build_server(ServerSettings(output_dir=None), lambda _: session)) as c:
+            r = await c.call_tool("find_object", {"query": "bed", "max_steps": 150})
+            assert not r.is_error, r.content
+            assert r.structured_content is not None and r.structured_content["found"]
+
+    asyncio.run(scenario())
+    assert env.zero_twists_sent >= 1  # halted at the end of the call
+    env.close()
