@@ -6,6 +6,7 @@ import math
 from collections import Counter
 
 import numpy as np
+import pytest
 
 from ranger.envs.base import Action
 from ranger.geometry.base import GeometryEstimate, PointMap
@@ -20,6 +21,7 @@ from ranger.planning.high_level import (
     PlanContext,
     PlannerConfig,
     disk_mask,
+    frontier_value,
 )
 
 
@@ -134,6 +136,12 @@ def test_priority_and_blacklist() -> None:
     strong.n_in_view, strong.n_missed = 3, 3
     t = planner.select(_ctx(g, [strong]))
     assert "object:1" in planner.blacklist and (t is None or t.object_id != 1)
+    # regression: a ban from early misses (far, cut off) stayed after the object had been
+    # detected dozens of times; the ban follows the evidence
+    strong.n_detections, strong.n_in_view = 10, 8
+    t = planner.select(_ctx(g, [strong]))
+    assert "object:1" not in planner.blacklist
+    assert t is not None and t.mode == Mode.GOAL and t.object_id == 1
     # a target that stays unreached past the budget is blacklisted
     planner = HierarchicalPlanner(PlannerConfig(budget_steps=5))
     first = planner.select(_ctx(g, []))
@@ -242,3 +250,15 @@ def test_escape_cells_stay_traversible_next_to_a_wall() -> None:
     assert not trav[wall_row, :].any()  # never into the wall
     assert trav[g.to_cell(0.25, 0.0)] and trav[g.to_cell(-0.25, 0.0)]
     assert trav[g.to_cell(0.0, -0.25)]  # away from the wall
+
+
+def test_frontier_value_looks_further_before_using_the_prior() -> None:
+    """Regression: a frontier with no valued cell within 0.5 m scored 0 against ~0.4 for the
+    others, so the robot left the frontiers it had just found for far-away ones."""
+    v = np.full((100, 100), np.nan, np.float32)
+    v[50, 65] = 0.45  # 15 cells away: outside the first window, inside the second
+    v[50, 52] = 0.2
+    assert frontier_value(v, (50, 50), prior=0.3) == pytest.approx(0.2)  # nearest window wins
+    v[50, 52] = np.nan
+    assert frontier_value(v, (50, 50), prior=0.3) == pytest.approx(0.45)
+    assert frontier_value(np.full((100, 100), np.nan, np.float32), (50, 50), 0.3) == 0.3

@@ -24,6 +24,8 @@ import numpy as np
 from ranger.mapping.grids import Frontier, OccupancyGrids
 from ranger.mapping.object_map import MappedObject
 
+FAILED_VERIFICATION = "failed verification"
+
 
 class Mode(StrEnum):
     EXPLORE = "explore"
@@ -130,6 +132,22 @@ def disk_mask(grids: OccupancyGrids, xy: tuple[float, float], radius_m: float) -
     return m.astype(bool)
 
 
+def frontier_value(
+    values: np.ndarray, cell: tuple[int, int], prior: float, radii: tuple[int, ...] = (10, 20, 40)
+) -> float:
+    """Best value near a frontier cell: within the first radius (cells) that holds any valued
+    cell, else the prior. Frontiers border unseen space, and one revealed by a glimpse may
+    have no valued cell close by; counting that as 0 (values are ~0.3-0.5) sent the robot
+    away from the frontiers it had just discovered."""
+    r, c = cell
+    for k in radii:
+        win = values[max(r - k, 0) : r + k + 1, max(c - k, 0) : c + k + 1]
+        ok = np.isfinite(win)
+        if ok.any():
+            return float(win[ok].max())
+    return prior
+
+
 @dataclass
 class HierarchicalPlanner:
     """Stateful per episode (current target, blacklist)."""
@@ -201,8 +219,15 @@ class HierarchicalPlanner:
                 self.ban(self._current.key, "no progress")
         for o in ctx.objects:
             key = f"object:{o.id}"
-            if key not in self.blacklist and self.matches(o, ctx) and self.is_false_positive(o):
-                self.ban(key, "failed verification")
+            if not self.matches(o, ctx):
+                continue
+            fp = self.is_false_positive(o)
+            if key not in self.blacklist and fp:
+                self.ban(key, FAILED_VERIFICATION)
+            elif not fp and self.blacklist.get(key) == FAILED_VERIFICATION:
+                # the detector missed it for a while (far, cut off, occluded) and has since
+                # seen it more often than not: the evidence reversed, so does the ban
+                del self.blacklist[key]
         candidates = [
             o
             for o in ctx.objects
@@ -238,7 +263,9 @@ class HierarchicalPlanner:
     def _frontier(self, ctx: PlanContext) -> Target | None:
         c = self.config
         scored: list[tuple[float, Frontier, str]] = []
-        vals = np.nan_to_num(ctx.values, nan=0.0)
+        vals = ctx.values
+        finite = vals[np.isfinite(vals)]
+        prior = float(np.median(finite)) if finite.size else 0.0
         for f in ctx.grids.frontiers():
             key = f"frontier:{f.target_cell[0] // 10}:{f.target_cell[1] // 10}"
             if key in self.blacklist or any(
@@ -259,9 +286,7 @@ class HierarchicalPlanner:
             if c.frontier_choice == FrontierChoice.NEAREST:
                 score = -d
             else:
-                r, col = f.target_cell
-                v = float(vals[max(r - 10, 0) : r + 11, max(col - 10, 0) : col + 11].max())
-                score = v - c.distance_weight * d
+                score = frontier_value(vals, f.target_cell, prior) - c.distance_weight * d
             scored.append((score, f, key))
         if not scored:
             return None
