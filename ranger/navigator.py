@@ -344,30 +344,38 @@ class Navigator:
             if self._value is not None:
                 self._value.add_keyframes([kf])
 
-    def detect_in_memory(self, query: str) -> int:
-        """Look for query in the kept keyframe images whose detector prompt lacked it
-        (batched when the detector can); what is found joins the object map. Keyframes
-        already prompted with it are not detected again. Returns keyframes processed."""
+    def detect_in_memory(
+        self, query: str, cancel: threading.Event | None = None, chunk: int = 8
+    ) -> int:
+        """Look for query in the kept keyframe images whose detector prompt lacked it, newest
+        first, chunk keyframes per (batched) detector call; what is found joins the object
+        map. Keyframes already prompted with it are not detected again, and a set cancel
+        stops between chunks. Returns keyframes processed."""
         todo = [
             kf
-            for kf in self.memory
+            for kf in reversed(list(self.memory))
             if kf.image is not None and kf.point_map is not None and query not in kf.prompted
         ]
-        if not todo:
-            return 0
-        frames = [Frame(kf.image, 0.0, kf.frame_index) for kf in todo if kf.image is not None]
-        if isinstance(self.detector, BatchDetector):
-            found = self.detector.detect_many(frames, [query])
-        else:
-            found = [self.detector.detect(f, [query]) for f in frames]
-        for kf, f, dets in zip(todo, frames, found, strict=True):
-            self.objects.update(
-                self._observations(f, dets, kf.point_map, kf.T_world_cam), self.steps
-            )
-            self.memory.update(
-                replace(kf, detections=kf.detections + tuple(dets), prompted=kf.prompted | {query})
-            )
-        return len(todo)
+        done = 0
+        for i in range(0, len(todo), max(1, chunk)):
+            if cancel is not None and cancel.is_set():
+                break
+            part = todo[i : i + chunk]
+            frames = [Frame(kf.image, 0.0, kf.frame_index) for kf in part if kf.image is not None]
+            if isinstance(self.detector, BatchDetector):
+                found = self.detector.detect_many(frames, [query])
+            else:
+                found = [self.detector.detect(f, [query]) for f in frames]
+            for kf, f, dets in zip(part, frames, found, strict=True):
+                obs = self._observations(f, dets, kf.point_map, kf.T_world_cam)
+                self.objects.update(obs, self.steps)
+                self.memory.update(
+                    replace(
+                        kf, detections=kf.detections + tuple(dets), prompted=kf.prompted | {query}
+                    )
+                )
+            done += len(part)
+        return done
 
     def _objects_in_view(self, geo: GeometryEstimate) -> set[int]:
         """Objects whose centre projects into the image, in front, within 4 m, unoccluded.
@@ -487,8 +495,10 @@ class Navigator:
         _check_steps(max_steps)
         self._goal_text = query
         goal_emb = self.embedder.embed_texts([query])[0]
+        if cancel is None:
+            self._cancel.clear()
         with self.lock:
-            self.detect_in_memory(query)
+            self.detect_in_memory(query, cancel or self._cancel)
         return self._run(goal_emb, None, max_steps, cancel)
 
     def go_to(

@@ -5,6 +5,7 @@ segmentation -> embedding -> object map on a simulator frame. No network."""
 
 from __future__ import annotations
 
+import threading
 from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
@@ -304,10 +305,15 @@ def test_a_new_goal_is_looked_for_in_the_memory_once(small_scene, tiny_preset) -
     before = len(nav.objects)
     calls.clear()
     assert nav.detect_in_memory("fire extinguisher") == len(kfs)
-    assert calls == [len(kfs)]  # one batched call over the kept keyframes
+    assert sum(calls) == len(kfs) and max(calls) <= 8  # batched, 8 keyframes a call
     assert all("fire extinguisher" in kf.prompted for kf in nav.memory)
     assert len(nav.objects) >= before
-    assert nav.detect_in_memory("fire extinguisher") == 0 and calls == [len(kfs)]
+    n = len(calls)
+    assert nav.detect_in_memory("fire extinguisher") == 0 and len(calls) == n
     # a second find with that goal does not detect the old keyframes again
     nav.find("fire extinguisher", max_steps=1)
-    assert calls == [len(kfs)]
+    assert len(calls) == n
+    # a cancelled call stops the look-up before it starts
+    stop = threading.Event()
+    stop.set()
+    assert nav.detect_in_memory("lamp", stop) == 0
