@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from ranger.envs.sim.agent import AgentState
-from ranger.envs.sim.env import SimWorld
+from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.materials import BASE_MATERIALS
 from ranger.envs.sim.scene import Scene, SceneObject, vec3
 from ranger.envs.sim.views import look_at_object
@@ -58,3 +58,13 @@ def easy_start(world: SimWorld, category: str) -> AgentState:
     view = look_at_object(world, obj)
     assert view is not None
     return AgentState(view.x_m, view.y_m, view.yaw_rad + math.pi)
+
+
+def bridged_sim(scene: Scene) -> SimEnv:
+    """A 320x240 simulator of scene at an easy start for finding the bed (behind a bridge)."""
+    from ranger.envs.sim.config import CameraConfig, SimConfig
+
+    world = SimWorld(scene, SimConfig(camera=CameraConfig(320, 240)))
+    env = SimEnv(world, seed=0)
+    env.reset(easy_start(world, "bed"))
+    return env

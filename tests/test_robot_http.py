@@ -9,15 +9,12 @@ robot's depth and odometry as served by the bridge, not the privileged interface
 from __future__ import annotations
 
 import asyncio
-import socket
-import threading
 import time
 from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import pytest
-import uvicorn
 from mcp import Client
 
 from ranger.envs.base import Action
@@ -29,9 +26,8 @@ from ranger.envs.robot.http_env import (
 )
 from ranger.envs.robot.motion import ActionProfile, MotionLimits
 from ranger.envs.robot.protocol import encode_image
-from ranger.envs.robot.sim_bridge import SimBridge
-from ranger.envs.sim.config import CameraConfig, SimConfig
-from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.envs.robot.sim_bridge import LoopbackServer, SimBridge
+from ranger.envs.sim.env import SimEnv
 from ranger.navigator import StopReason
 from ranger.perception.sim_sensor import SimPerceptionConfig
 from ranger.perception.text_encoder import MiniLMTextEncoder
@@ -39,7 +35,7 @@ from ranger.presets import build_robot_navigator, get_preset
 from ranger.session import RobotSession
 from server.app import build_server, build_session
 from server.settings import ServerSettings
-from tests.helpers import easy_start
+from tests.helpers import bridged_sim
 
 
 class Faults:
@@ -66,49 +62,18 @@ class Faults:
         await self.app(scope, receive, send)
 
 
-class BridgeServer:
-    """uvicorn serving a SimBridge in a thread; can be stopped and started again."""
+class BridgeServer(LoopbackServer):
+    """The reference bridge with fault injection in front of it."""
 
-    def __init__(self, bridge: SimBridge, port: int) -> None:
+    def __init__(self, bridge: SimBridge) -> None:
         self.bridge = bridge
         self.faults = Faults(bridge.app())
-        self.port = port
-        self._server: uvicorn.Server | None = None
-        self._thread: threading.Thread | None = None
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    def start(self) -> None:
-        cfg = uvicorn.Config(self.faults, host="127.0.0.1", port=self.port, log_level="error")
-        self._server = uvicorn.Server(cfg)
-        self._thread = threading.Thread(target=self._server.run, daemon=True)
-        self._thread.start()
-        deadline = time.monotonic() + 10
-        while not self._server.started:
-            if time.monotonic() > deadline:
-                raise RuntimeError("bridge did not start")
-            time.sleep(0.02)
-
-    def stop(self) -> None:
-        assert self._server is not None and self._thread is not None
-        self._server.should_exit = True
-        self._thread.join(timeout=10)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+        super().__init__(self.faults)
 
 
 @pytest.fixture()
 def bridge(small_scene) -> Iterator[BridgeServer]:  # type: ignore[no-untyped-def]
-    world = SimWorld(small_scene, SimConfig(camera=CameraConfig(320, 240)))
-    env = SimEnv(world, seed=0)
-    env.reset(easy_start(world, "bed"))
-    srv = BridgeServer(SimBridge(env), _free_port())
+    srv = BridgeServer(SimBridge(bridged_sim(small_scene)))
     srv.start()
     yield srv
     srv.stop()

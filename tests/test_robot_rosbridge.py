@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import asyncio
 import re
-import socket
 import time
 from collections.abc import Iterator
 
@@ -20,8 +19,7 @@ from ranger.envs.base import Action
 from ranger.envs.robot.http_env import RobotConnectionError, RobotFrameError
 from ranger.envs.robot.motion import ActionProfile, MotionLimits
 from ranger.envs.robot.rosbridge_env import RosbridgeConfig, RosbridgeEnv, RosTopics
-from ranger.envs.sim.config import CameraConfig, SimConfig
-from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.envs.robot.sim_bridge import free_loopback_port
 from ranger.navigator import StopReason
 from ranger.perception.sim_sensor import SimPerceptionConfig
 from ranger.perception.text_encoder import MiniLMTextEncoder
@@ -30,25 +28,16 @@ from ranger.session import RobotSession
 from server.app import build_server
 from server.settings import ServerSettings
 from tests.fake_rosbridge import FakeRosbridge
-from tests.helpers import easy_start
+from tests.helpers import bridged_sim
 
 # fast steps so that an episode takes seconds: 0.1 s a move or a turn
 FAST = ActionProfile(forward_m=0.25, turn_deg=30.0, linear_m_s=2.5, angular_rad_s=5.236)
 FAST_LIMITS = MotionLimits(max_linear_m_s=3.0, max_angular_rad_s=6.0)
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture()
 def fake(small_scene) -> Iterator[FakeRosbridge]:  # type: ignore[no-untyped-def]
-    world = SimWorld(small_scene, SimConfig(camera=CameraConfig(320, 240)))
-    env = SimEnv(world, seed=0)
-    env.reset(easy_start(world, "bed"))
-    f = FakeRosbridge(env, _port())
+    f = FakeRosbridge(bridged_sim(small_scene), free_loopback_port())
     f.start()
     yield f
     f.stop()

@@ -8,8 +8,6 @@ odometry, so the difference is the bridge (JPEG + PNG + JSON over HTTP per step)
 
 from __future__ import annotations
 
-import socket
-import threading
 import time
 from dataclasses import dataclass
 
@@ -38,10 +36,8 @@ def run_http_bench(
     scene_seed: int = 0, max_steps: int = 100, width: int = 640, height: int = 480
 ) -> list[LoopRate]:
     """The first episode of a scene, in-process and over the bridge on 127.0.0.1."""
-    import uvicorn
-
     from ranger.envs.robot.http_env import HttpRobotConfig, HttpRobotEnv
-    from ranger.envs.robot.sim_bridge import SimBridge
+    from ranger.envs.robot.sim_bridge import LoopbackServer, SimBridge
     from ranger.envs.sim.agent import AgentState
     from ranger.presets import build_robot_navigator, build_sim_navigator, get_preset
 
@@ -64,17 +60,9 @@ def run_http_bench(
 
     env = SimEnv(world, seed=0)
     env.reset(start)
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = int(s.getsockname()[1])
-    server = uvicorn.Server(
-        uvicorn.Config(SimBridge(env).app(), host="127.0.0.1", port=port, log_level="error")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.02)
-    robot = HttpRobotEnv(HttpRobotConfig(f"http://127.0.0.1:{port}"))
+    server = LoopbackServer(SimBridge(env).app())
+    server.start()
+    robot = HttpRobotEnv(HttpRobotConfig(server.url))
     try:
         perception = SimPerceptionConfig().setup(env.privileged, text)
         nav = build_robot_navigator(preset, robot, perception)
@@ -83,8 +71,7 @@ def run_http_bench(
         out.append(LoopRate("HTTP bridge, loopback", res.steps, time.perf_counter() - t0))
     finally:
         robot.close()
-        server.should_exit = True
-        thread.join(timeout=10)
+        server.stop()
     return out
 
 
