@@ -74,12 +74,14 @@ def _sim_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator,
 
 def _robot_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator, str]:
     from ranger.envs.robot.http_env import HttpRobotConfig, HttpRobotEnv
+    from ranger.envs.robot.motion import ACTION_PROFILES
     from ranger.envs.robot.rosbridge_env import RosbridgeConfig, RosbridgeEnv, RosTopics
     from ranger.presets import build_robot_navigator
 
     url = settings.robot_url
     assert url is not None
     robot: HttpRobotEnv | RosbridgeEnv
+    profile = ACTION_PROFILES[settings.robot_profile]
     if url.startswith(("ws://", "wss://")):
         topics = RosTopics(
             settings.ros_image_topic,
@@ -89,9 +91,9 @@ def _robot_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigato
             settings.ros_cmd_vel_topic,
             settings.ros_cmd_vel_type,
         )
-        robot = RosbridgeEnv(RosbridgeConfig(url, topics))
+        robot = RosbridgeEnv(RosbridgeConfig(url, topics, profile=profile))
     else:
-        robot = HttpRobotEnv(HttpRobotConfig(url, mode=settings.robot_mode))
+        robot = HttpRobotEnv(HttpRobotConfig(url, mode=settings.robot_mode, profile=profile))
     try:
         nav = build_robot_navigator(preset, robot, seed=settings.start_seed)
     except Exception:

@@ -45,6 +45,9 @@ def serve(
     robot_mode: Annotated[
         str | None, typer.Option(help="Robot bridge: 'action' (its step API) or 'velocity'.")
     ] = None,
+    robot_profile: Annotated[
+        str | None, typer.Option(help="Robot action sizes and speeds: habitat or slow.")
+    ] = None,
     detector_model: Annotated[
         str | None, typer.Option(help="Model presets: detector hub id or folder.")
     ] = None,
@@ -103,6 +106,7 @@ def serve(
             preset=preset,
             robot_url=robot_url,
             robot_mode=robot_mode,
+            robot_profile=robot_profile,
             detector_model=detector_model,
             segmenter_model=segmenter_model,
             embedder_model=embedder_model,

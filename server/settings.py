@@ -41,6 +41,7 @@ class ServerSettings:
     preset: str = "privileged"
     robot_url: str | None = None
     robot_mode: str = "action"
+    robot_profile: str = "habitat"
     ros_image_topic: str = "/camera/color/image_raw/compressed"
     ros_image_type: str = "sensor_msgs/CompressedImage"
     ros_depth_topic: str = "/camera/depth/image_raw"
@@ -73,6 +74,12 @@ class ServerSettings:
         from ranger.viz.rerun_log import RerunTarget
 
         RerunTarget.parse(self.rerun)
+        from ranger.envs.robot.motion import ACTION_PROFILES
+
+        if self.robot_profile not in ACTION_PROFILES:
+            raise ValueError(
+                f"unknown robot_profile {self.robot_profile!r}; known: {', '.join(ACTION_PROFILES)}"
+            )
         if self.robot_mode not in ("action", "velocity"):
             raise ValueError(f"robot_mode must be 'action' or 'velocity', got {self.robot_mode!r}")
         if self.robot_url is not None and not self.robot_url.startswith(("http://", "https://")):

@@ -226,6 +226,8 @@ def test_server_settings_drive_a_robot_with_models(bridge: BridgeServer, tiny_mo
         build_session(ServerSettings(robot_url=bridge.url))
     with pytest.raises(ValueError, match="robot_mode must be"):
         ServerSettings(robot_url=bridge.url, robot_mode="teleport")
+    with pytest.raises(ValueError, match="unknown robot_profile 'zippy'; known: habitat, slow"):
+        ServerSettings(robot_url=bridge.url, robot_profile="zippy")
     settings = ServerSettings(
         robot_url=bridge.url,
         preset="paper",
