@@ -3,7 +3,7 @@
 Starts the RANGER server as a subprocess over stdio (the built-in simulator), asks what is
 mapped, runs find_object with live progress, then saves the value map and the camera view.
 
-    .venv/bin/python examples/find_object_stdio.py --query toilet --scene-seed 0
+    .venv/bin/python examples/find_object_stdio.py --query toilet --scene-seed 1
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ async def main(args: argparse.Namespace) -> int:
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--query", default="toilet", help="what to find (free text)")
-    p.add_argument("--scene-seed", type=int, default=0, help="generated apartment")
+    p.add_argument("--scene-seed", type=int, default=1, help="generated apartment")
     p.add_argument("--start-seed", type=int, default=0, help="random start pose")
     p.add_argument("--max-steps", type=int, default=500, help="step limit (Habitat: 500)")
     p.add_argument(
