@@ -350,12 +350,14 @@ class Navigator:
         """Look for query in the kept keyframe images whose detector prompt lacked it, newest
         first, chunk keyframes per (batched) detector call; what is found joins the object
         map. Keyframes already prompted with it are not detected again, and a set cancel
-        stops between chunks. Returns keyframes processed."""
-        todo = [
-            kf
-            for kf in reversed(list(self.memory))
-            if kf.image is not None and kf.point_map is not None and query not in kf.prompted
-        ]
+        stops between chunks. The models run outside the navigator's lock, so read-only
+        queries keep answering. Returns keyframes processed."""
+        with self.lock:
+            todo = [
+                kf
+                for kf in reversed(list(self.memory))
+                if kf.image is not None and kf.point_map is not None and query not in kf.prompted
+            ]
         done = 0
         for i in range(0, len(todo), max(1, chunk)):
             if cancel is not None and cancel.is_set():
@@ -366,14 +368,32 @@ class Navigator:
                 found = self.detector.detect_many(frames, [query])
             else:
                 found = [self.detector.detect(f, [query]) for f in frames]
-            for kf, f, dets in zip(part, frames, found, strict=True):
-                obs = self._observations(f, dets, kf.point_map, kf.T_world_cam)
-                self.objects.update(obs, self.steps)
-                self.memory.update(
-                    replace(
-                        kf, detections=kf.detections + tuple(dets), prompted=kf.prompted | {query}
+            lifted = [
+                self._observations(f, dets, kf.point_map, kf.T_world_cam)
+                for kf, f, dets in zip(part, frames, found, strict=True)
+            ]
+            with self.lock:
+                for kf, f, dets, obs in zip(part, frames, found, lifted, strict=True):
+                    self.objects.update(obs, self.steps)
+                    # detections are kept in camera pixels, like those made live
+                    sx, sy = self.intrinsics.width / f.width, self.intrinsics.height / f.height
+                    scaled = tuple(
+                        replace(
+                            d,
+                            box_xyxy=(
+                                d.box_xyxy[0] * sx,
+                                d.box_xyxy[1] * sy,
+                                d.box_xyxy[2] * sx,
+                                d.box_xyxy[3] * sy,
+                            ),
+                        )
+                        for d in dets
                     )
-                )
+                    self.memory.update(
+                        replace(
+                            kf, detections=kf.detections + scaled, prompted=kf.prompted | {query}
+                        )
+                    )
             done += len(part)
         return done
 
@@ -497,8 +517,7 @@ class Navigator:
         goal_emb = self.embedder.embed_texts([query])[0]
         if cancel is None:
             self._cancel.clear()
-        with self.lock:
-            self.detect_in_memory(query, cancel or self._cancel)
+        self.detect_in_memory(query, cancel or self._cancel)
         return self._run(goal_emb, None, max_steps, cancel)
 
     def go_to(

@@ -7,6 +7,7 @@ checked before anything moves: a rejected call leaves the robot and the maps as 
 
 from __future__ import annotations
 
+import logging
 import math
 import secrets
 import threading
@@ -44,6 +45,9 @@ class SessionError(ValueError):
 
 class BusyError(SessionError):
     """A motion call is already running."""
+
+
+log = logging.getLogger("ranger.session")
 
 
 @dataclass(frozen=True)
@@ -192,7 +196,11 @@ class RobotSession:
         now = time.monotonic()
         self._tokens = {k: v for k, v in self._tokens.items() if v[1] > now}
         issued = self._tokens.get(call)
-        if token is None or issued is None or not secrets.compare_digest(issued[0], token):
+        if (
+            token is None
+            or issued is None
+            or not secrets.compare_digest(issued[0].encode(), token.encode())
+        ):
             return False
         del self._tokens[call]
         return True
@@ -212,6 +220,8 @@ class RobotSession:
         if cap is not None and self._calls >= cap:
             raise SessionError(f"this server allows {cap} motion calls and all were used")
         self._calls += 1
+        # the robot is about to move: plans shown before no longer hold
+        self._tokens.clear()
 
     def find(
         self,
@@ -322,10 +332,18 @@ class RobotSession:
 
     def _halt(self) -> None:
         env = self.navigator.env
-        if isinstance(env, Haltable):
-            # a real robot is brought to rest whenever a call ends: done, cancelled,
-            # failed or shut down (the simulator always ends a step at rest)
-            env.halt()
+        if not isinstance(env, Haltable):
+            return
+        # a real robot is brought to rest whenever a call ends: done, cancelled, failed or
+        # shut down (the simulator always ends a step at rest); this must never raise, or
+        # the motion lock would stay taken
+        try:
+            ok = env.halt()
+        except Exception as err:
+            ok = False
+            log.error("sending stop to the robot failed: %s", err)
+        if not ok:
+            log.error("the robot did not confirm stop: check it is at rest")
 
     # -- read-only ---------------------------------------------------------------------------
     def objects(

@@ -25,7 +25,7 @@ from ranger.perception.models.config import ModelPerceptionConfig
 from ranger.perception.models.loading import ModelNotAvailableError
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import build_sim_navigator, get_preset
-from ranger.session import RobotSession, SafetyLimits
+from ranger.session import ConfirmationRequest, RobotSession, SafetyLimits
 from server.app import build_server, build_session
 from server.settings import ServerSettings
 
@@ -433,3 +433,41 @@ def test_model_settings_reach_the_preset(tmp_path: Path) -> None:
     # a missing model folder stops the server before it serves, naming the folder
     with pytest.raises(ModelNotAvailableError, match=r"no config\.json"):
         build_session(s)
+
+
+class _BrokenStopSim(SimEnv):
+    """A robot whose stop command raises (a closed link)."""
+
+    def halt(self) -> bool:
+        raise RuntimeError("link closed")
+
+
+def test_a_failing_stop_does_not_wedge_the_session(
+    world: SimWorld, text: MiniLMTextEncoder
+) -> None:
+    """Regression: an exception from halt() at the end of a call left the motion lock taken,
+    so every later call got BusyError."""
+    env = _BrokenStopSim(world, seed=0)
+    env.reset(_bed_start(world))
+    session = RobotSession(build_sim_navigator(get_preset("privileged"), env, text))
+    assert session.find("bed", 2).steps == 2  # type: ignore[union-attr]
+    assert session.find("bed", 2).steps == 2  # type: ignore[union-attr]
+    assert session.shutdown(timeout_s=1.0)
+
+
+def test_confirmation_tokens_are_text_safe_and_do_not_outlive_a_move(
+    world: SimWorld, text: MiniLMTextEncoder
+) -> None:
+    env = SimEnv(world, seed=0)
+    env.reset(_bed_start(world))
+    session = RobotSession(
+        build_sim_navigator(get_preset("privileged"), env, text), SafetyLimits(confirm_motion=True)
+    )
+    ask_a = session.find("bed", 2)
+    ask_b = session.find("chair", 2)
+    assert isinstance(ask_a, ConfirmationRequest) and isinstance(ask_b, ConfirmationRequest)
+    # a non-ASCII token is refused like any wrong one (it raised TypeError)
+    assert isinstance(session.find("bed", 2, confirm="tök€n"), ConfirmationRequest)
+    assert not isinstance(session.find("bed", 2, confirm=ask_a.token), ConfirmationRequest)
+    # the robot moved: the plan shown for "chair" no longer holds, its token is void
+    assert isinstance(session.find("chair", 2, confirm=ask_b.token), ConfirmationRequest)

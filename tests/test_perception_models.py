@@ -213,6 +213,12 @@ def test_depth_cluster_keeps_the_near_layer() -> None:
     (m,) = seg.segment(frame, [Detection((40.0, 32.0, 104.0, 88.0), "chair", 0.8)], pm)
     ys, xs = np.nonzero(m)
     assert m.sum() > 0 and ys.min() >= 40 and ys.max() < 80 and xs.min() >= 48 and xs.max() < 96
+    # regression: a keyframe kept at half size gave boxes in its own pixels, which picked
+    # the depth of the wrong cells; the mask must be the same layer at half size
+    half = Frame(np.zeros((h * s // 2, w * s // 2, 3), np.uint8), 0.0, 0)
+    (mh,) = seg.segment(half, [Detection((20.0, 16.0, 52.0, 44.0), "chair", 0.8)], pm)
+    assert mh.shape == (60, 80)
+    assert np.array_equal(mh, m[::2, ::2])
     (box_only,) = seg.segment(frame, [Detection((40.0, 32.0, 104.0, 88.0), "chair", 0.8)])
     assert box_only.sum() == 64 * 56  # no depth: the box itself
     with pytest.raises(ValueError, match="depth_tolerance_m"):

@@ -39,14 +39,20 @@ from tests.helpers import bridged_sim
 
 
 class Faults:
-    """ASGI wrapper that can make /v1/frame slow, tiny or garbage."""
+    """ASGI wrapper that can make /v1/frame slow, tiny or garbage, or /v1/action hang."""
 
     def __init__(self, app: Any) -> None:
         self.app = app
         self.mode: str | None = None
 
     async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
-        if scope["type"] == "http" and scope["path"] == "/v1/frame" and self.mode:
+        if scope["type"] == "http" and scope["path"] == "/v1/action" and self.mode == "hang":
+            await asyncio.sleep(1.0)  # a command that hangs (the robot stops answering)
+        if (
+            scope["type"] == "http"
+            and scope["path"] == "/v1/frame"
+            and self.mode in ("slow", "small", "garbage")
+        ):
             if self.mode == "slow":
                 await asyncio.sleep(1.0)
             else:
@@ -158,15 +164,15 @@ def test_bad_frames_and_slow_frames_fail_clearly(bridge: BridgeServer) -> None:
 def test_watchdog_stops_a_stalled_robot(bridge: BridgeServer) -> None:
     env = _client(bridge.url, watchdog_s=0.3)
     try:
-        env.act(Action.TURN_LEFT)
         before = bridge.bridge.stops
-        time.sleep(0.8)  # the navigator "stalls": no frame, no command
+        bridge.faults.mode = "hang"
+        env.act(Action.TURN_LEFT)  # answers after 1 s; the watchdog sends stop at 0.3 s
         assert env.watchdog.trips == 1 and bridge.bridge.stops == before + 1
-        # a halted robot does not trip it again
+        # a robot at rest between commands (slow perception) does not trip it
+        bridge.faults.mode = None
         env.act(Action.TURN_LEFT)
-        env.halt()
-        time.sleep(0.5)
-        assert env.watchdog.trips == 1
+        time.sleep(0.6)
+        assert env.watchdog.trips == 1 and not env.watchdog.armed
     finally:
         env.close()
 

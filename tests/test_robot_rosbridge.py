@@ -55,6 +55,8 @@ def _env(fake: FakeRosbridge, **kw: object) -> RosbridgeEnv:
         camera_height_m=fake.env.camera_height_m,
         profile=FAST,
         limits=FAST_LIMITS,
+        settle_s=0.05,  # the fake publishes the new state as soon as the step is done
+        throttle_ms=0,
         **kw,  # type: ignore[arg-type]
     )
     return RosbridgeEnv(cfg)

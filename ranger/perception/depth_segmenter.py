@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 
 from ranger.envs.base import Frame
@@ -28,6 +29,8 @@ class DepthClusterSegmenter:
     def segment(
         self, frame: Frame, detections: Sequence[Detection], point_map: PointMap | None = None
     ) -> list[np.ndarray]:
+        """Masks at the frame's size. The point map covers the camera image, which may be
+        larger than the frame (a keyframe kept at reduced size): boxes are scaled to it."""
         H, W = frame.height, frame.width
         out = []
         for d in detections:
@@ -40,7 +43,20 @@ class DepthClusterSegmenter:
                 m[y0:y1, x0:x1] = True
                 out.append(m)
                 continue
-            out.append(self._layer(point_map, (x0, y0, x1, y1), H, W))
+            h, w = point_map.confidence.shape
+            CH, CW = h * point_map.stride, w * point_map.stride  # camera pixels it covers
+            if (CH, CW) == (H, W):
+                out.append(self._layer(point_map, (x0, y0, x1, y1), H, W))
+                continue
+            sx, sy = CW / W, CH / H
+            big = self._layer(
+                point_map,
+                (int(x0 * sx), int(y0 * sy), int(np.ceil(x1 * sx)), int(np.ceil(y1 * sy))),
+                CH,
+                CW,
+            )
+            small = cv2.resize(big.astype(np.uint8), (W, H), interpolation=cv2.INTER_NEAREST)
+            out.append(small.astype(bool))
         return out
 
     def _layer(self, pm: PointMap, box: tuple[int, int, int, int], H: int, W: int) -> np.ndarray:

@@ -58,8 +58,13 @@ class HttpRobotConfig:
             )
         if self.mode not in ("action", "velocity"):
             raise ValueError(f"mode must be 'action' or 'velocity', got {self.mode!r}")
-        if self.read_retries < 0 or self.read_timeout_s <= 0 or self.motion_timeout_s <= 0:
-            raise ValueError("timeouts must be > 0 and retries >= 0")
+        if (
+            self.read_retries < 0
+            or self.read_timeout_s <= 0
+            or self.motion_timeout_s <= 0
+            or self.watchdog_s <= 0
+        ):
+            raise ValueError("timeouts (read, motion, watchdog) must be > 0 and retries >= 0")
         self.profile.check(self.limits)
 
 
@@ -74,12 +79,15 @@ class HttpRobotEnv:
         self._url = config.base_url.rstrip("/")
         self._http = httpx.Client(base_url=self._url, transport=transport)
         self._lock = threading.Lock()  # one request at a time (the watchdog's stop excepted)
-        self.info = RobotInfo.from_json(self._get_json("/v1/info"))
-        if config.mode not in self.info.modes:
+        try:
+            self.info = RobotInfo.from_json(self._get_json("/v1/info"))
+            if config.mode not in self.info.modes:
+                raise ValueError(
+                    f"the robot at {self._url} offers {list(self.info.modes)}, not {config.mode!r}"
+                )
+        except Exception:
             self._http.close()
-            raise ValueError(
-                f"the robot at {self._url} offers {list(self.info.modes)}, not {config.mode!r}"
-            )
+            raise
         self._intrinsics = self.info.intrinsics
         self.stops_sent = 0
         self.watchdog = Watchdog(config.watchdog_s, self._watchdog_stop)
@@ -149,7 +157,7 @@ class HttpRobotEnv:
                 f"the robot at {self._url} did not complete {action.value} ({_describe(err)}); "
                 + ("a stop was sent" if stopped else "sending stop failed too: check the robot")
             ) from None
-        self.watchdog.kick()
+        self.watchdog.disarm()  # done: the protocol leaves the robot at rest
 
     # -- DepthPoseSource -----------------------------------------------------------------------
     def depth_and_pose(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
@@ -193,7 +201,7 @@ class HttpRobotEnv:
                 self._http.post("/v1/stop", timeout=self.config.read_timeout_s).raise_for_status()
                 self.stops_sent += 1
                 return True
-            except httpx.HTTPError:
+            except Exception:  # HTTP errors, or a client already closed: report, never raise
                 continue
         return False
 

@@ -62,7 +62,9 @@ class RosTopics:
 class RosbridgeConfig:
     """Where rosbridge is, the topics, the camera (intrinsics or an HFOV guess, height and
     pitch above the odometry frame's base), the action sizes and speeds, the velocity caps
-    and the timing (seconds)."""
+    and the timing (seconds): settle_s after the zero twist before a message counts as taken
+    at rest (messages carry arrival times, so it covers camera latency and braking), and
+    throttle_ms between camera / depth / odometry messages rosbridge forwards."""
 
     url: str = "ws://127.0.0.1:9090"
     topics: RosTopics = field(default_factory=RosTopics)
@@ -73,7 +75,8 @@ class RosbridgeConfig:
     profile: ActionProfile = field(default_factory=ActionProfile)
     limits: MotionLimits = field(default_factory=MotionLimits)
     publish_hz: float = 10.0
-    settle_s: float = 0.05
+    settle_s: float = 0.25
+    throttle_ms: int = 100
     frame_timeout_s: float = 2.0
     connect_timeout_s: float = 5.0
     watchdog_s: float = 5.0
@@ -81,8 +84,8 @@ class RosbridgeConfig:
     def __post_init__(self) -> None:
         if not self.url.startswith(("ws://", "wss://")):
             raise ValueError(f"rosbridge URL must start with ws:// or wss://, got {self.url!r}")
-        if self.publish_hz <= 0 or self.frame_timeout_s <= 0:
-            raise ValueError("publish_hz and frame_timeout_s must be > 0")
+        if self.publish_hz <= 0 or self.frame_timeout_s <= 0 or self.watchdog_s <= 0:
+            raise ValueError("publish_hz, frame_timeout_s and watchdog_s must be > 0")
         self.profile.check(self.limits)
 
 
@@ -153,16 +156,18 @@ class RosbridgeEnv:
     """Environment and DepthPoseSource over rosbridge (see the module docstring)."""
 
     def __init__(self, config: RosbridgeConfig) -> None:
+        from websockets.exceptions import WebSocketException
         from websockets.sync.client import connect
 
         self.config = config
         t = config.topics
         self._stack = contextlib.ExitStack()
         try:
+            # images travel base64 in JSON: a 640x480 rgb8 frame is 1.2 MB, over the 1 MiB default
             self._ws = self._stack.enter_context(
-                connect(config.url, open_timeout=config.connect_timeout_s)
+                connect(config.url, open_timeout=config.connect_timeout_s, max_size=None)
             )
-        except (OSError, TimeoutError) as err:
+        except (OSError, TimeoutError, WebSocketException) as err:
             raise RobotConnectionError(f"no rosbridge at {config.url}: {err}") from None
         self._send_lock = threading.Lock()
         self._cond = threading.Condition()
@@ -174,14 +179,26 @@ class RosbridgeEnv:
         self._frame_msgs: dict[int, tuple[_Msg, _Msg | None, _Msg | None]] = {}
         self._intrinsics = config.intrinsics
         self.zero_twists_sent = 0
-        self._send({"op": "advertise", "topic": t.cmd_vel, "type": t.cmd_vel_type})
-        for topic, typ in (
-            (t.image, t.image_type),
-            (t.depth, "sensor_msgs/Image"),
-            (t.odometry, "nav_msgs/Odometry"),
-        ):
-            if topic:
-                self._send({"op": "subscribe", "topic": topic, "type": typ, "queue_length": 1})
+        try:
+            self._send({"op": "advertise", "topic": t.cmd_vel, "type": t.cmd_vel_type})
+            for topic, typ in (
+                (t.image, t.image_type),
+                (t.depth, "sensor_msgs/Image"),
+                (t.odometry, "nav_msgs/Odometry"),
+            ):
+                if topic:
+                    self._send(
+                        {
+                            "op": "subscribe",
+                            "topic": topic,
+                            "type": typ,
+                            "queue_length": 1,
+                            "throttle_rate": config.throttle_ms,
+                        }
+                    )
+        except RobotConnectionError:
+            self._stack.close()
+            raise
         self._reader = threading.Thread(
             target=self._read_loop, name="rosbridge-reader", daemon=True
         )
@@ -245,7 +262,7 @@ class RosbridgeEnv:
             self.halt()
             raise
         self._rest_since = time.monotonic()
-        self.watchdog.kick()
+        self.watchdog.disarm()  # the zero twist is out: at rest
 
     # -- DepthPoseSource -----------------------------------------------------------------------
     def depth_and_pose(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:

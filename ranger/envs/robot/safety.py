@@ -1,8 +1,10 @@
 """The watchdog: stop the robot when the navigator stalls or the link drops.
 
-Armed when a motion command goes out, kicked by every frame and command, disarmed when
-the robot is halted at the end of a call. If it is not kicked for timeout_s while armed it
-calls its stop function once (from its own thread) and records the trip.
+Armed while a motion command runs (from sending it until the robot is at rest again) and
+kicked as the command progresses. If it is not kicked for timeout_s while armed (the
+command hangs, the link drops, the loop publishing a velocity stream stalls) it calls its
+stop function once, from its own thread, and records the trip. arm() waits for a trip in
+progress, so a stop never lands just after the next command.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ class Watchdog:
         self._on_trip = on_trip
         self._poll_s = min(poll_s, timeout_s / 4)
         self._lock = threading.Lock()
+        self._trip_lock = threading.Lock()
         self._armed = False
         self._last = time.monotonic()
         self._closed = threading.Event()
@@ -33,7 +36,7 @@ class Watchdog:
         self._thread.start()
 
     def arm(self) -> None:
-        with self._lock:
+        with self._trip_lock, self._lock:
             self._armed = True
             self._last = time.monotonic()
 
@@ -55,12 +58,13 @@ class Watchdog:
 
     def _loop(self) -> None:
         while not self._closed.wait(self._poll_s):
-            with self._lock:
-                trip = self._armed and time.monotonic() - self._last > self.timeout_s
+            with self._trip_lock:
+                with self._lock:
+                    trip = self._armed and time.monotonic() - self._last > self.timeout_s
+                    if trip:
+                        self._armed = False
+                        self.trips += 1
                 if trip:
-                    self._armed = False
-                    self.trips += 1
-            if trip:
-                # the link may be down; the trip is recorded either way
-                with contextlib.suppress(Exception):
-                    self._on_trip()
+                    # the link may be down; the trip is recorded either way
+                    with contextlib.suppress(Exception):
+                        self._on_trip()

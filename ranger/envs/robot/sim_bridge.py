@@ -80,6 +80,8 @@ class SimBridge:
 
     def _check_index(self, request: Request) -> Response | None:
         raw = request.query_params.get("frame_index")
+        if raw is not None and not raw.lstrip("-").isdigit():
+            return _error(422, f"frame_index must be an integer, got {raw!r}")
         if raw is not None and int(raw) != self.env.privileged.frame_index:
             return _error(
                 409, f"frame {raw} is gone; the robot is at frame {self.env.privileged.frame_index}"
