@@ -11,6 +11,7 @@ from mcp.server.mcpserver import MCPServer
 
 import prompts
 import tools
+from ranger.envs.base import Closeable
 from ranger.session import RobotSession, SafetyLimits
 from server.settings import ServerSettings
 from tools._common import AppState
@@ -121,6 +122,10 @@ def build_server(
                 log.info("server shutting down: stopping %s", running)
             with anyio.CancelScope(shield=True):
                 await anyio.to_thread.run_sync(session.shutdown)
+                env = session.navigator.env
+                if isinstance(env, Closeable):
+                    # after the halt: the robot link, its watchdog and reader threads
+                    await anyio.to_thread.run_sync(env.close)
             if running is not None:
                 log.info("robot stopped")
 

@@ -257,4 +257,6 @@ def test_server_settings_drive_a_robot_with_models(bridge: BridgeServer, tiny_mo
     asyncio.run(scenario())
     assert bridge.bridge.commands > before  # the robot behind the bridge moved
     assert session.navigator.env.stops_sent >= 1  # and was halted when the call ended
-    session.navigator.env.close()
+    # the server's exit closed the robot link and stopped its watchdog thread
+    assert session.navigator.env._http.is_closed
+    assert not session.navigator.env.watchdog._thread.is_alive()

@@ -78,3 +78,10 @@ class Haltable(Protocol):
     and returns False when the stop could not be delivered."""
 
     def halt(self) -> bool: ...
+
+
+@runtime_checkable
+class Closeable(Protocol):
+    """An environment holding connections or threads (robot bridges) to release at exit."""
+
+    def close(self) -> None: ...
