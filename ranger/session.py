@@ -188,6 +188,19 @@ class RobotSession:
             raise SessionError(f"max_steps {max_steps} is over this server's limit of {lim}")
         return max_steps
 
+    def _held(
+        self, call: str, confirm: str | None, preview: Callable[[], PlanPreview]
+    ) -> PlanPreview | ConfirmationRequest | None:
+        """What a motion call answers instead of moving: its plan in dry-run mode, a
+        confirmation request while its token is missing or wrong; None when it may move
+        (it is then counted against max_motion_calls)."""
+        if self.limits.dry_run:
+            return preview()
+        if not self._confirmed(call, confirm):
+            return self._ask(call, preview())
+        self._count_call()
+        return None
+
     def _confirmed(self, call: str, token: str | None) -> bool:
         """Whether this call may move: no gate, or the token issued for this very call
         (same arguments), unexpired; a token works once."""
@@ -240,11 +253,11 @@ class RobotSession:
         steps = self._check_steps(max_steps)
         name = f"find_object({query!r})"
         with self._motion_call(name, on_event, cancel) as stop:
-            if self.limits.dry_run:
-                return self.navigator.preview(query=query)
-            if not self._confirmed(f"{name}, {max_steps}", confirm):
-                return self._ask(f"{name}, {max_steps}", self.navigator.preview(query=query))
-            self._count_call()
+            held = self._held(
+                f"{name}, {max_steps}", confirm, lambda: self.navigator.preview(query=query)
+            )
+            if held is not None:
+                return held
             return self.navigator.find(query, steps, stop)
 
     def go_to(
@@ -263,11 +276,11 @@ class RobotSession:
         name = f"navigate_to({target!r})"
         with self._motion_call(name, on_event, cancel) as stop:
             self._check_target(target)
-            if self.limits.dry_run:
-                return self.navigator.preview(target=target)
-            if not self._confirmed(f"{name}, {max_steps}", confirm):
-                return self._ask(f"{name}, {max_steps}", self.navigator.preview(target=target))
-            self._count_call()
+            held = self._held(
+                f"{name}, {max_steps}", confirm, lambda: self.navigator.preview(target=target)
+            )
+            if held is not None:
+                return held
             try:
                 return self.navigator.go_to(target, steps, stop)
             except ValueError as err:

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 from websockets.sync.server import ServerConnection, serve
 
-from ranger.envs.base import Action
+from ranger.envs.robot.sim_bridge import steps_for_velocity
 from ranger.envs.sim.env import SimEnv
 
 
@@ -87,13 +87,8 @@ class FakeRosbridge:
         elapsed = now - self._motion_start
         self._motion_start = None
         v, w = self._motion
-        agent = self.env.world.config.agent
-        steps = round(abs(v) * elapsed / agent.forward_step_m)
-        turns = round(math.degrees(abs(w) * elapsed) / agent.turn_angle_deg)
-        for _ in range(steps):
-            self.env.act(Action.MOVE_FORWARD)
-        for _ in range(turns):
-            self.env.act(Action.TURN_LEFT if w > 0 else Action.TURN_RIGHT)
+        for a in steps_for_velocity(self.env, v, w, elapsed):
+            self.env.act(a)
 
     def _messages(self) -> list[dict[str, Any]]:
         with self.lock:

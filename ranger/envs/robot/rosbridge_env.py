@@ -57,6 +57,16 @@ class RosTopics:
                 f"cmd_vel_type must be one of {TWIST_TYPES}, got {self.cmd_vel_type!r}"
             )
 
+    @property
+    def compressed(self) -> bool:
+        """Camera frames come as sensor_msgs/CompressedImage."""
+        return self.image_type == "sensor_msgs/CompressedImage"
+
+    @property
+    def stamped(self) -> bool:
+        """Motion goes out as geometry_msgs/TwistStamped."""
+        return self.cmd_vel_type == "geometry_msgs/TwistStamped"
+
 
 @dataclass(frozen=True)
 class RosbridgeConfig:
@@ -218,7 +228,7 @@ class RosbridgeEnv:
         t = self.config.topics
         after = self._rest_since + self.config.settle_s
         img = self._wait_for(t.image, after)
-        rgb = decode_ros_image(img.msg, t.image_type == "sensor_msgs/CompressedImage")
+        rgb = decode_ros_image(img.msg, t.compressed)
         if rgb is None:
             raise RobotFrameError(
                 f"the image on {t.image} from {self.config.url} is not a decodable "
@@ -248,7 +258,7 @@ class RosbridgeEnv:
             return
         cmd = self.config.profile.velocity_command(action)
         self.config.limits.check(cmd.linear_m_s, cmd.angular_rad_s, cmd.duration_s)
-        stamped = self.config.topics.cmd_vel_type == "geometry_msgs/TwistStamped"
+        stamped = self.config.topics.stamped
         self.watchdog.arm()
         try:
             end = time.monotonic() + cmd.duration_s
@@ -308,9 +318,8 @@ class RosbridgeEnv:
         self._reader.join(timeout=2.0)
 
     def _zero_twist(self) -> bool:
-        stamped = self.config.topics.cmd_vel_type == "geometry_msgs/TwistStamped"
         try:
-            self._publish_twist(twist_message(None, stamped))
+            self._publish_twist(twist_message(None, self.config.topics.stamped))
         except RobotConnectionError:
             return False
         self.zero_twists_sent += 1

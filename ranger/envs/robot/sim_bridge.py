@@ -144,19 +144,25 @@ class SimBridge:
             return _error(422, "velocity needs numbers linear_m_s, angular_rad_s, duration_s")
         if not all(math.isfinite(x) for x in (v, w, t)) or t < 0:
             return _error(422, "velocity values must be finite and duration_s >= 0")
-        agent = self.env.world.config.agent
-        steps = round(abs(v) * t / agent.forward_step_m)
-        turns = round(math.degrees(abs(w) * t) / agent.turn_angle_deg)
         if v < 0:
             return _error(422, "this robot cannot drive backwards")
-        acts = [Action.MOVE_FORWARD] * steps + [
-            Action.TURN_LEFT if w > 0 else Action.TURN_RIGHT
-        ] * turns
-        return await _in_thread(self._run, acts)
+        return await _in_thread(self._run, steps_for_velocity(self.env, v, w, t))
 
     def _stop(self, request: Request) -> Response:
         self.stops += 1
         return JSONResponse({"stopped": True})
+
+
+def steps_for_velocity(
+    env: SimEnv, linear_m_s: float, angular_rad_s: float, duration_s: float
+) -> list[Action]:
+    """The simulator's discrete steps nearest to a velocity held for duration_s: whole
+    forward steps for the distance, then whole turns for the angle."""
+    agent = env.world.config.agent
+    steps = round(abs(linear_m_s) * duration_s / agent.forward_step_m)
+    turns = round(math.degrees(abs(angular_rad_s) * duration_s) / agent.turn_angle_deg)
+    turn = Action.TURN_LEFT if angular_rad_s > 0 else Action.TURN_RIGHT
+    return [Action.MOVE_FORWARD] * steps + [turn] * turns
 
 
 async def _json(request: Request) -> dict[str, Any]:

@@ -16,7 +16,7 @@ import torch
 from ranger.envs.base import Frame
 from ranger.perception.base import normalize
 from ranger.perception.models.config import EmbedderConfig
-from ranger.perception.models.loading import RuntimeConfig, load_model, load_pretrained
+from ranger.perception.models.loading import RuntimeConfig, load_with_processor
 
 
 def crop_box(
@@ -53,10 +53,9 @@ class ClipEmbedder:
 
         self.config = config
         self.runtime = runtime
-        self._processor = load_pretrained(CLIPProcessor, config.model, runtime)
-        self._model = load_model(CLIPModel, config.model, runtime)
-        self._device = runtime.torch_device()
-        self._dtype = runtime.torch_dtype()
+        self._processor, self._model, self._device, self._dtype = load_with_processor(
+            CLIPModel, CLIPProcessor, config.model, runtime
+        )
         self._cache: dict[str, np.ndarray] = {}
         self._lock = threading.Lock()
 

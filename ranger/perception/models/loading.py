@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 
@@ -126,3 +126,21 @@ def fetch(ref: str, cache_dir: str | None = None) -> Path:
     from huggingface_hub import snapshot_download
 
     return Path(snapshot_download(ref, cache_dir=cache_dir))
+
+
+class LoadedModel(NamedTuple):
+    """A processor and its model in eval mode, with the device and dtype inputs go to."""
+
+    processor: Any
+    model: Any
+    device: torch.device
+    dtype: torch.dtype
+
+
+def load_with_processor(
+    model_cls: Any, processor_cls: Any, ref: str, runtime: RuntimeConfig
+) -> LoadedModel:
+    """The processor and model of one hub id or folder (ModelNotAvailableError if missing)."""
+    processor = load_pretrained(processor_cls, ref, runtime)
+    model = load_model(model_cls, ref, runtime)
+    return LoadedModel(processor, model, runtime.torch_device(), runtime.torch_dtype())

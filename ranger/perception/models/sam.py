@@ -16,7 +16,7 @@ from ranger.envs.base import Frame
 from ranger.geometry.base import PointMap
 from ranger.perception.base import Detection, pixel_box
 from ranger.perception.models.config import SegmenterConfig
-from ranger.perception.models.loading import RuntimeConfig, load_model, load_pretrained
+from ranger.perception.models.loading import RuntimeConfig, load_with_processor
 
 
 class SamSegmenter:
@@ -26,10 +26,9 @@ class SamSegmenter:
         from transformers import SamModel, SamProcessor
 
         self.config = config
-        self._processor = load_pretrained(SamProcessor, config.model, runtime)
-        self._model = load_model(SamModel, config.model, runtime)
-        self._device = runtime.torch_device()
-        self._dtype = runtime.torch_dtype()
+        self._processor, self._model, self._device, self._dtype = load_with_processor(
+            SamModel, SamProcessor, config.model, runtime
+        )
 
     def segment(
         self, frame: Frame, detections: Sequence[Detection], point_map: PointMap | None = None

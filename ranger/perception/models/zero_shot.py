@@ -13,7 +13,7 @@ from ranger.envs.base import Frame
 from ranger.perception.base import Detection
 from ranger.perception.models.boxes import select_detections
 from ranger.perception.models.config import DetectorConfig
-from ranger.perception.models.loading import RuntimeConfig, load_model, load_pretrained
+from ranger.perception.models.loading import RuntimeConfig, load_with_processor
 
 
 class ZeroShotDetector(ABC):
@@ -25,10 +25,9 @@ class ZeroShotDetector(ABC):
 
         self.config = config
         self.runtime = runtime
-        self._processor: Any = load_pretrained(AutoProcessor, config.model, runtime)
-        self._model: Any = load_model(AutoModelForZeroShotObjectDetection, config.model, runtime)
-        self._device = runtime.torch_device()
-        self._dtype = runtime.torch_dtype()
+        self._processor, self._model, self._device, self._dtype = load_with_processor(
+            AutoModelForZeroShotObjectDetection, AutoProcessor, config.model, runtime
+        )
 
     def detect(self, frame: Frame, queries: Sequence[str]) -> list[Detection]:
         return self.detect_many([frame], queries)[0]
