@@ -399,7 +399,10 @@ def demo(
 @app.command("eval")
 def eval_cmd(
     preset: Annotated[
-        str, typer.Option(help="Preset: privileged, privileged-nearest-frontier, random, paper.")
+        str,
+        typer.Option(
+            help="Preset: privileged, privileged-nearest-frontier, random, rgb, rgb-nearest-frontier, rgb-dead-reckoning, paper, paper-rgb."
+        ),
     ] = "privileged",
     scenes: Annotated[int, typer.Option(help="Scenes (seeds seed .. seed + scenes - 1).")] = 10,
     offline: Annotated[
@@ -535,6 +538,44 @@ def bench_http_bridge(
     if max_steps < 1:
         raise _fail("max_steps must be >= 1")
     typer.echo(format_http_table(run_http_bench(scene_seed, max_steps, width, height)))
+
+
+@bench_app.command("geometry")
+def bench_geometry(
+    scenes: Annotated[int, typer.Option(help="Scenes (seeds seed .. seed + scenes - 1).")] = 3,
+    episodes_per_scene: Annotated[int, typer.Option(help="Episodes per scene.")] = 2,
+    seed: Annotated[int, typer.Option(help="First scene seed and the episode seed.")] = 0,
+    max_steps: Annotated[int, typer.Option(help="Step limit per episode.")] = 300,
+    width: WidthOpt = 640,
+    height: HeightOpt = 480,
+    json_out: Annotated[
+        Path | None,
+        typer.Option("--json", help="Write the report (with per-episode records) here."),
+    ] = None,
+) -> None:
+    """RGB-only tracking against dead reckoning on trajectories driven by the privileged
+    navigator (actuation noise on): ATE after a similarity alignment, scale error, depth
+    abs-rel error, tracking losses, relocalisations and loop closures."""
+    from tqdm import tqdm
+
+    from ranger.eval.geometry_bench import (
+        GeometryBenchConfig,
+        format_geometry_table,
+        run_geometry_bench,
+    )
+
+    cfg = GeometryBenchConfig(scenes, episodes_per_scene, seed, max_steps, width, height)
+    bar = tqdm(total=scenes * episodes_per_scene, desc="geometry", unit="ep", file=sys.stderr)
+    try:
+        report = run_geometry_bench(cfg, lambda done, total: bar.update(1))
+    except ValueError as err:
+        raise _fail(str(err)) from None
+    finally:
+        bar.close()
+    typer.echo(format_geometry_table(report))
+    typer.echo("ground truth: the simulator's poses and depth; the backends only see RGB + actions")
+    if json_out is not None:
+        _write_json(json_out, report)
 
 
 def main() -> None:

@@ -51,13 +51,20 @@ class NavigatorSettings:
     """Loop settings: perception on every frame or on keyframes only, the vocabulary the
     detector is prompted with besides the goal, and a random-walk policy for the floor
     baseline (stop_probability per step); initial_scan_turns: turns in place at the start of
-    a fresh map (a look around costs steps but no path length) unless a goal shows up."""
+    a fresh map (a look around costs steps but no path length) unless a goal shows up;
+    parallax_moves: forward steps taken while almost nothing is mapped (less than
+    parallax_area_m2) and there is nothing to head for: monocular depth needs a baseline,
+    and turning in place gives none; mask_depth_band: keep only a detection's points within
+    this fraction (at least 0.25 m) of its median depth (None keeps all: exact depth)."""
 
     perceive_every_frame: bool = True
     vocabulary: tuple[str, ...] = ()
     random_policy: bool = False
     random_stop_probability: float = 0.01
     initial_scan_turns: int = 11
+    parallax_moves: int = 6
+    parallax_area_m2: float = 1.5
+    mask_depth_band: float | None = None
     seed: int = 0
 
 
@@ -237,6 +244,7 @@ class Navigator:
         self._value: ValueMap | None = None
         self._blocked_in_row = 0
         self._scan_turns = 0
+        self._parallax_moves = 0
         self._forgiven = False
         self._env_ms = 0.0
 
@@ -309,6 +317,12 @@ class Navigator:
         obs = []
         for d, m, f in zip(dets, masks, feats, strict=True):
             ms = mask_on_grid(m, point_map, self.intrinsics) & trusted
+            band = self.config.settings.mask_depth_band
+            if band is not None and ms.sum() >= 3:
+                # window-matched depth bleeds across object edges: keep the object's layer
+                z = point_map.points_cam[..., 2]
+                med = float(np.median(z[ms]))
+                ms &= np.abs(z - med) <= max(0.25, band * med)
             if ms.sum() < 3:
                 continue
             obs.append(
@@ -659,6 +673,16 @@ class Navigator:
                 if self._scan_turns < 12:
                     self._scan_turns += 1
                     return Action.TURN_LEFT, None, "scan"
+                if (
+                    self._parallax_moves < s.parallax_moves
+                    and self.grids.explored_area_m2() < s.parallax_area_m2
+                ):
+                    # still nothing mapped (an RGB-only start: turning in place gives no
+                    # depth): step forward for a baseline, turning away when blocked
+                    self._parallax_moves += 1
+                    if self._blocked_in_row:
+                        return Action.TURN_LEFT, None, "parallax"
+                    return Action.MOVE_FORWARD, None, "parallax"
                 # frontiers given up earlier (bumps, no progress) get one more chance
                 if goal_emb is not None and not self._forgiven and self.planner.forgive_frontiers():
                     self._forgiven = True

@@ -5,10 +5,16 @@
 - ``privileged-nearest-frontier``: the same with nearest-frontier exploration (ablation of
   the high-level planner).
 - ``random``: a random walk that calls stop at random (the floor).
+- ``rgb``: RGB-only geometry (planar keyframe SLAM from the camera alone, metric scale from
+  the floor, plane-sweep depth; geometry/rgb/) with the full planner; perception from the
+  simulator's semantic sensor.
+- ``rgb-nearest-frontier``: the same with nearest-frontier exploration.
+- ``rgb-dead-reckoning``: the commanded actions integrated with no visual correction
+  (ablation of the tracking; depth still from the plane sweep).
 - ``paper``: true depth + pose with the paper's perception models (GroundingDINO-tiny,
   SlimSAM, CLIP ViT-B/32 through transformers) on keyframes only; needs their weights
-  (``ranger models fetch --preset paper``). The geometry becomes RGB-only with the SLAM
-  backend.
+  (``ranger models fetch --preset paper``).
+- ``paper-rgb``: the paper's models on RGB-only geometry (what runs on a camera-only robot).
 
 Perception is either the simulator's semantic sensor (SimPerceptionConfig, "sim") or real
 models (ModelPerceptionConfig, named presets in perception/models/config.py).
@@ -22,11 +28,14 @@ from enum import StrEnum
 from types import MappingProxyType
 from typing import Protocol
 
+from ranger.camera import CameraIntrinsics
 from ranger.envs.base import Environment
 from ranger.envs.sim.categories import DISTRACTOR_CATEGORIES, OBJECTNAV_CATEGORIES
 from ranger.envs.sim.env import SimEnv
+from ranger.geometry.base import GeometryBackend
 from ranger.geometry.depth_pose import DepthPoseGeometry, DepthPoseSource
 from ranger.geometry.privileged import PrivilegedGeometry, PrivilegedGeometryConfig
+from ranger.geometry.rgb.slam import MonocularSlam, MonocularSlamConfig
 from ranger.navigator import Navigator, NavigatorConfig, NavigatorSettings
 from ranger.perception.base import Perception
 from ranger.perception.models.config import MODEL_PERCEPTION_PRESETS, ModelPerceptionConfig
@@ -41,7 +50,8 @@ class RobotWithDepth(Environment, DepthPoseSource, Protocol):
 
 
 class GeometryKind(StrEnum):
-    PRIVILEGED = "privileged"
+    PRIVILEGED = "privileged"  # the simulator's true depth and pose (a robot: its own)
+    RGB = "rgb"  # monocular SLAM from the RGB frames alone
 
 
 @dataclass(frozen=True)
@@ -56,6 +66,14 @@ class Preset:
     )
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     geometry_config: PrivilegedGeometryConfig = field(default_factory=PrivilegedGeometryConfig)
+    slam: MonocularSlamConfig = field(default_factory=MonocularSlamConfig)
+
+    def geometry_for(self, env: Environment, intrinsics: CameraIntrinsics) -> GeometryBackend:
+        """The RGB-only backend of an RGB preset (privileged presets need a depth source:
+        see build_sim_navigator and build_robot_navigator)."""
+        if self.geometry != GeometryKind.RGB:
+            raise ValueError(f"preset {self.name!r} does not use RGB-only geometry")
+        return MonocularSlam(intrinsics, env.camera_height_m, self.slam)
 
 
 VOCABULARY: tuple[str, ...] = OBJECTNAV_CATEGORIES + tuple(
@@ -63,6 +81,21 @@ VOCABULARY: tuple[str, ...] = OBJECTNAV_CATEGORIES + tuple(
 )
 
 _BASE = NavigatorConfig(settings=NavigatorSettings(vocabulary=VOCABULARY))
+#: monocular depth is noisier than a depth sensor: a thicker floor band, more hits per
+#: obstacle cell and a shorter range (depth error grows with the square of the distance)
+_RGB = replace(
+    _BASE,
+    grid=replace(
+        _BASE.grid,
+        obstacle_band_m=(0.12, 1.5),
+        floor_tolerance_m=0.08,
+        min_hits=3,
+        max_range_m=4.0,
+    ),
+    settings=replace(_BASE.settings, mask_depth_band=0.2),
+    # objects are mapped from the near surface that monocular depth sees: stop a bit closer
+    planner=replace(_BASE.planner, approach_m=0.6),
+)
 
 PRESETS: Mapping[str, Preset] = MappingProxyType(
     {
@@ -79,6 +112,27 @@ PRESETS: Mapping[str, Preset] = MappingProxyType(
             "random walk with random stops (floor)",
             navigator=replace(_BASE, settings=replace(_BASE.settings, random_policy=True)),
         ),
+        "rgb": Preset(
+            "rgb",
+            "RGB-only geometry (monocular SLAM), full planner",
+            GeometryKind.RGB,
+            navigator=_RGB,
+        ),
+        "rgb-nearest-frontier": Preset(
+            "rgb-nearest-frontier",
+            "RGB-only geometry, nearest-frontier exploration (planner ablation)",
+            GeometryKind.RGB,
+            navigator=replace(
+                _RGB, planner=replace(_RGB.planner, frontier_choice=FrontierChoice.NEAREST)
+            ),
+        ),
+        "rgb-dead-reckoning": Preset(
+            "rgb-dead-reckoning",
+            "commanded actions only, no visual correction (tracking ablation), full planner",
+            GeometryKind.RGB,
+            navigator=_RGB,
+            slam=MonocularSlamConfig(visual_correction=False, loop_closure=False),
+        ),
         "paper": Preset(
             "paper",
             "true depth + pose, GroundingDINO + SlimSAM + CLIP on keyframes, full planner",
@@ -88,6 +142,23 @@ PRESETS: Mapping[str, Preset] = MappingProxyType(
                 _BASE,
                 settings=replace(_BASE.settings, perceive_every_frame=False),
                 memory=replace(_BASE.memory, keep_images=True),
+            ),
+        ),
+    }
+)
+PRESETS = MappingProxyType(
+    {
+        **PRESETS,
+        "paper-rgb": replace(
+            PRESETS["paper"],
+            name="paper-rgb",
+            description="RGB-only geometry, GroundingDINO + SlimSAM + CLIP on keyframes, full planner",
+            geometry=GeometryKind.RGB,
+            navigator=replace(
+                PRESETS["paper"].navigator,
+                grid=_RGB.grid,
+                planner=_RGB.planner,
+                settings=replace(PRESETS["paper"].navigator.settings, mask_depth_band=0.2),
             ),
         ),
     }
@@ -150,7 +221,11 @@ def build_sim_navigator(
     """Assemble a navigator for the built-in simulator from a preset. Model perception can
     be passed in to share loaded models between episodes; the simulator's semantic sensor is
     bound to one environment and always built here."""
-    geometry = PrivilegedGeometry(env.privileged, env.intrinsics, preset.geometry_config)
+    geometry: GeometryBackend
+    if preset.geometry == GeometryKind.RGB:
+        geometry = preset.geometry_for(env, env.intrinsics)
+    else:
+        geometry = PrivilegedGeometry(env.privileged, env.intrinsics, preset.geometry_config)
     if perception is None or isinstance(preset.perception, SimPerceptionConfig):
         perception = build_perception(preset, env, text, seed)
     cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
@@ -161,13 +236,14 @@ def build_sim_navigator(
 
 def build_robot_navigator(
     preset: Preset,
-    env: RobotWithDepth,
+    env: Environment | RobotWithDepth,
     perception: Perception | None = None,
     seed: int = 0,
 ) -> Navigator:
-    """A navigator for a real robot that serves depth and odometry (e.g. over the HTTP
-    bridge). Perception comes from the preset's models unless given; the simulator's
-    semantic sensor does not exist on a robot, so sim presets need perception passed in."""
+    """A navigator for a real robot (e.g. over the HTTP bridge): RGB presets need only its
+    camera; the others need a robot that serves depth and odometry. Perception comes from
+    the preset's models unless given; the simulator's semantic sensor does not exist on a
+    robot, so sim presets need perception passed in."""
     if perception is None:
         if not isinstance(preset.perception, ModelPerceptionConfig):
             raise ValueError(
@@ -179,7 +255,15 @@ def build_robot_navigator(
         env.observe()  # an unannounced camera is sized from its first frame
         intr = env.intrinsics
     assert intr is not None
-    geometry = DepthPoseGeometry(env, intr, env.camera_height_m, preset.geometry_config)
+    geometry: GeometryBackend
+    if preset.geometry == GeometryKind.RGB:
+        geometry = preset.geometry_for(env, intr)
+    elif isinstance(env, DepthPoseSource):
+        geometry = DepthPoseGeometry(env, intr, env.camera_height_m, preset.geometry_config)
+    else:
+        raise ValueError(
+            f"preset {preset.name!r} needs depth and odometry from the robot; use an RGB preset such as 'paper-rgb' for a camera-only robot"
+        )
     cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
     return Navigator(
         env, geometry, perception.detector, perception.segmenter, perception.embedder, cfg, intr

@@ -22,7 +22,7 @@ from ranger.perception.sim_sensor import (
     SimSemanticDetector,
 )
 from ranger.perception.text_encoder import MiniLMTextEncoder
-from ranger.presets import PRESETS, Preset, build_sim_navigator, get_preset
+from ranger.presets import PRESETS, GeometryKind, Preset, build_sim_navigator, get_preset
 from ranger.viz.maps import MAX_SIDE_PX, render_nav_map, render_value_map
 from tests.helpers import easy_start
 
@@ -97,7 +97,9 @@ def test_one_episode_per_preset(
     nav = build_sim_navigator(preset, env, text)
     events = []
     nav.subscribe(events.append)
-    steps = 12 if models else 150
+    rgb = preset.geometry == GeometryKind.RGB
+    # monocular depth needs a baseline: an RGB start looks around, then steps forward
+    steps = (20 if rgb else 12) if models else 150
     res = nav.find("bed", max_steps=steps)
     assert 1 <= res.steps <= steps and len(events) == res.steps
     assert res.path_length_m >= 0 and all(t >= 0 for t in res.agent_step_ms)
@@ -107,6 +109,9 @@ def test_one_episode_per_preset(
         assert len(nav.objects) > 0
         assert all(o.feature.shape == (16,) for o in nav.objects)
         assert all(kf.embedding.shape == (16,) for kf in nav.memory)
+    elif name == "rgb-dead-reckoning":
+        # the tracking ablation: the run works, success is not expected of it
+        assert nav.grids is not None and nav.grids.explored_area_m2() > 1.0
     elif name != "random":
         assert res.found and res.reason == StopReason.REACHED and res.object is not None
         assert res.object.label == "bed"

@@ -9,7 +9,7 @@ stay in view; a forward move that changed the position by less than 0.1 m counts
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -18,6 +18,7 @@ from ranger.envs.base import Action, Frame
 from ranger.geometry.base import GeometryEstimate, PointMap
 
 
+@runtime_checkable
 class DepthPoseSource(Protocol):
     """Depth (meters, (H, W), NaN or inf where unknown) and T_world_cam (4x4, camera->world,
     z up, floor at camera_height_m below the camera at start) of a frame."""

@@ -1,0 +1,95 @@
+"""ORB features and matching (guided by a predicted position, or global with a ratio test)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class Features:
+    """uv: (N, 2) float32 pixel positions at the tracking resolution; desc: (N, 32) uint8 ORB."""
+
+    uv: np.ndarray
+    desc: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.uv)
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """max_features: ORB keypoints per frame; max_hamming: descriptor distance accepted;
+    ratio: best / second-best distance for global matching."""
+
+    max_features: int = 600
+    fast_threshold: int = 8
+    max_hamming: int = 64
+    ratio: float = 0.8
+
+
+class OrbExtractor:
+    def __init__(self, config: FeatureConfig) -> None:
+        self._cfg = config
+        self._orb = cv2.ORB_create(  # type: ignore[attr-defined]
+            nfeatures=config.max_features,
+            scaleFactor=1.2,
+            nlevels=4,
+            edgeThreshold=15,
+            patchSize=15,
+            fastThreshold=config.fast_threshold,
+        )
+
+    def __call__(self, gray: np.ndarray) -> Features:
+        kps, desc = self._orb.detectAndCompute(gray, None)
+        if desc is None or not kps:
+            return Features(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8))
+        return Features(np.array([k.pt for k in kps], dtype=np.float32), desc)
+
+
+def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a), len(b)) Hamming distances; on 0/1 floats |x - y|^2 = |x| + |y| - 2 x.y is
+    exact and one BLAS product (about 4 ms for 600 x 600 here)."""
+    x = np.unpackbits(a, axis=1).astype(np.float32)
+    y = np.unpackbits(b, axis=1).astype(np.float32)
+    return np.asarray(x.sum(1)[:, None] + y.sum(1)[None, :] - 2.0 * (x @ y.T))
+
+
+def match_guided(
+    ref: Features,
+    predicted_uv: np.ndarray,
+    cur: Features,
+    radius_px: float,
+    max_hamming: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (ref_i, cur_j): for each reference feature the closest descriptor among the
+    current features within radius_px of where it is predicted, mutually best."""
+    if len(ref) == 0 or len(cur) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    d = _distances(ref.desc, cur.desc)
+    sq = ((predicted_uv[:, None, :] - cur.uv[None, :, :]) ** 2).sum(-1)
+    d[~np.isfinite(sq) | (sq > radius_px * radius_px)] = 1e9
+    j = d.argmin(axis=1)
+    i = np.arange(len(ref))
+    ok = d[i, j] <= max_hamming
+    back = d.argmin(axis=0)
+    ok &= back[j] == i
+    return i[ok], j[ok]
+
+
+def match_global(
+    ref: Features, cur: Features, max_hamming: int, ratio: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs by descriptor alone: mutual best with the ratio test."""
+    if len(ref) < 2 or len(cur) < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    d = _distances(ref.desc, cur.desc)
+    order = np.argsort(d, axis=1)[:, :2]
+    i = np.arange(len(ref))
+    best, second = d[i, order[:, 0]], d[i, order[:, 1]]
+    j = order[:, 0]
+    ok = (best <= max_hamming) & (best < ratio * np.maximum(second, 1e-6))
+    ok &= d.argmin(axis=0)[j] == i
+    return i[ok], j[ok]

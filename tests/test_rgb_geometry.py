@@ -1,0 +1,280 @@
+"""RGB-only geometry: known answers on rendered and synthetic data."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+import pytest
+
+from ranger.camera import CameraIntrinsics
+from ranger.envs.base import Action, Frame
+from ranger.envs.sim.agent import AgentState
+from ranger.envs.sim.config import CameraConfig, SceneConfig, SimConfig
+from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.envs.sim.episodes import SceneRef, generate_episodes
+from ranger.envs.sim.generator import generate_scene
+from ranger.eval.trajectory import trajectory_error, umeyama
+from ranger.geometry.rgb.depth import PlaneSweepConfig, plane_sweep
+from ranger.geometry.rgb.features import FeatureConfig, OrbExtractor, match_guided
+from ranger.geometry.rgb.planar import MotionModel, PlanarPose
+from ranger.geometry.rgb.pose import MatchSet, PoseSolverConfig, fit_planar_pose
+from ranger.geometry.rgb.pose_graph import PoseGraph, PoseGraphConfig
+from ranger.geometry.rgb.scale import FloorScale, FloorScaleConfig, fit_floor_height
+from ranger.geometry.rgb.slam import MonocularSlam, MonocularSlamConfig
+from ranger.perception.text_encoder import MiniLMTextEncoder
+from ranger.planning.fmm import Pose2D
+from ranger.presets import Preset, build_sim_navigator, get_preset
+
+H = 0.88
+
+
+@pytest.fixture(scope="module")
+def apartment() -> SimWorld:
+    return SimWorld(generate_scene(SceneConfig(seed=2)), SimConfig(camera=CameraConfig(640, 480)))
+
+
+def _starts(world: SimWorld, n: int) -> list[PlanarPose]:
+    eps = generate_episodes(world, SceneRef(seed=2), n, 0)
+    return [PlanarPose(e.start_x_m, e.start_y_m, e.start_yaw_rad) for e in eps]
+
+
+def _gray(rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    return cv2.resize(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), size, interpolation=cv2.INTER_AREA)
+
+
+def test_relative_pose_from_rendered_pairs(apartment: SimWorld) -> None:
+    """A forward step with drift and a turn, fitted from ORB matches with depth, against the
+    rendered truth; the prior is the commanded action, off by the actuation noise."""
+    K = apartment.renderer.intrinsics.scaled(320, 240).K
+    orb = OrbExtractor(FeatureConfig())
+    motion = MotionModel()
+    errs_t: list[float] = []
+    errs_yaw: list[float] = []
+    ratios: list[float] = []
+    for a in _starts(apartment, 10):
+        for action, b in (
+            (Action.MOVE_FORWARD, a.moved(0.28, 0.02, math.radians(1.5))),
+            (Action.TURN_LEFT, a.moved(0.004, 0.0, math.radians(27.0))),
+        ):
+            if not apartment.navgrid.is_navigable(b.x_m, b.y_m):
+                continue  # the step would end inside furniture
+            ra = apartment.renderer.render(a.T_world_cam(H))
+            rb = apartment.renderer.render(b.T_world_cam(H))
+            fa, fb = orb(_gray(ra.rgb, (320, 240))), orb(_gray(rb.rgb, (320, 240)))
+            prior, sigma = motion.predict(a, action)
+            # matched as the tracker does: around where the prior puts each feature
+            d_all = ra.depth_m[(fa.uv[:, 1] * 2).astype(int), (fa.uv[:, 0] * 2).astype(int)]
+            P = np.c_[fa.uv, np.ones(len(fa))] @ np.linalg.inv(K).T * d_all[:, None]
+            T = np.linalg.solve(prior.T_world_cam(H), a.T_world_cam(H))
+            Pc = P @ T[:3, :3].T + T[:3, 3]
+            pred = (Pc[:, :2] / Pc[:, 2:3]) @ np.diag([K[0, 0], K[1, 1]]) + K[:2, 2]
+            i, j = match_guided(fa, pred, fb, 30.0, 64)
+            if len(i) < 30:
+                continue  # a bare wall in view: nothing to fit (the SLAM reports a loss)
+            uv = fa.uv[i].astype(np.float64)
+            m = MatchSet(
+                a.T_world_cam(H), uv, d_all[i].astype(np.float64), fb.uv[j].astype(np.float64), K
+            )
+            fit = fit_planar_pose(m, H, 0.0, prior, sigma, [prior, a], PoseSolverConfig())
+            errs_t.append(math.hypot(fit.pose.x_m - b.x_m, fit.pose.y_m - b.y_m))
+            errs_yaw.append(abs(math.degrees(fit.pose.yaw_rad - b.yaw_rad)))
+            ratios.append(fit.inlier_count / len(i))
+    assert len(errs_t) >= 6
+    # the prior alone is off by 3 cm / 1.5 deg (forward) and 3 deg (turn)
+    # (a view filled by a checkered bed cover is the hard case: repeated texture)
+    assert np.median(errs_t) < 0.015 and np.percentile(errs_t, 80) < 0.03
+    assert np.median(errs_yaw) < 0.3 and np.percentile(errs_yaw, 80) < 0.6
+    assert np.median(ratios) > 0.5
+
+
+def test_floor_plane_gives_the_metric_scale() -> None:
+    rng = np.random.default_rng(0)
+    true_s = 1.25  # the map is 1 / 1.25 of the real size
+    cam_z = H / true_s
+    floor = rng.normal(0.0, 0.005, 400)
+    furniture = rng.uniform(0.3, 1.5, 1200) / true_s
+    z = np.concatenate([floor, furniture])
+    assert fit_floor_height(z, FloorScaleConfig(), rng) == pytest.approx(0.0, abs=0.01)
+    scale = FloorScale(H, FloorScaleConfig())
+    s = scale.observe(cam_z, z)
+    assert s == pytest.approx(true_s, rel=0.02) and scale.scale == pytest.approx(true_s, rel=0.02)
+    # a table top seen as the lowest surface would double the scale: taken as a wrong floor
+    table = rng.normal(0.45 / true_s, 0.005, 500)
+    assert scale.observe(cam_z, table) is None and scale.estimates == 1
+    # too few points: no estimate
+    assert scale.observe(cam_z, floor[:30]) is None
+
+
+def test_depth_of_a_textured_plane() -> None:
+    """A fronto-parallel plane at 2.2 m seen from two cameras 0.25 m apart (exact warp)."""
+    rng = np.random.default_rng(1)
+    w, h = 160, 120
+    intr = CameraIntrinsics.from_hfov(w, h, 79.0)
+    K = intr.K
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, (h * 2, w * 2)).astype(np.float32), (0, 0), 2.0)
+    ref = cv2.resize(tex, (w, h), interpolation=cv2.INTER_AREA)
+    d = 2.2
+    T = np.eye(4)
+    T[0, 3] = -0.25  # the source camera sits 0.25 m to the right
+    H_ref_src = K @ (T[:3, :3] + np.outer(T[:3, 3], [0, 0, 1]) / d) @ np.linalg.inv(K)
+    src = cv2.warpPerspective(ref, H_ref_src, (w, h), flags=cv2.INTER_LINEAR)
+    res = plane_sweep(ref, K, [(src, T)], PlaneSweepConfig())
+    good = res.quality >= 0.45
+    assert good.mean() > 0.4  # the part of the plane both cameras see
+    assert np.median(np.abs(res.depth_m[good] - d) / d) < 0.03
+    # no baseline, no depth: a pure rotation leaves every pixel untrusted
+    R = np.eye(4)
+    c, s = math.cos(0.2), math.sin(0.2)
+    R[:3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    rot = plane_sweep(ref, K, [(ref, R)], PlaneSweepConfig())
+    assert (rot.quality >= 0.45).mean() < 0.02
+
+
+def test_pose_graph_removes_injected_drift() -> None:
+    """A 4 x 4 m square walked with 3 deg of heading drift per leg; one loop edge (end seen
+    from the start) pulls the end back."""
+    truth = [
+        PlanarPose(0, 0, 0),
+        PlanarPose(4, 0, math.pi / 2),
+        PlanarPose(4, 4, math.pi),
+        PlanarPose(0, 4, -math.pi / 2),
+        PlanarPose(0, 0.2, 0),
+    ]
+    est = [truth[0]]
+    drift = math.radians(3.0)
+    for a, b in itertools.pairwise(truth):
+        f, left, dyaw = a.delta_to(b)
+        est.append(est[-1].moved(f, left, dyaw + drift))
+    g = PoseGraph(PoseGraphConfig())
+    for k, p in enumerate(est):
+        g.add_node(k, p)
+        if k:
+            g.add_odometry(k - 1, k, est[k - 1], p, steps=16)
+    g.add_loop(0, 4, truth[0], truth[4])
+    out = g.optimize()
+    before = math.hypot(est[4].x_m - truth[4].x_m, est[4].y_m - truth[4].y_m)
+    after = math.hypot(out[4].x_m - truth[4].x_m, out[4].y_m - truth[4].y_m)
+    assert before > 0.4 and after < before / 4
+    assert g.loop_count == 1
+
+
+def _frame(rgb: np.ndarray, i: int) -> Frame:
+    return Frame(rgb, float(i), i)
+
+
+def test_relocalisation_after_a_blank_frame(apartment: SimWorld) -> None:
+    """Turning on the spot, a black frame (tracking lost), then a view the active keyframe
+    does not share but an older one does: found by retrieval and verified."""
+    start = next(p for p in _starts(apartment, 6) if _textured(apartment, p))
+    slam = MonocularSlam(apartment.renderer.intrinsics, H)
+    poses = [start]
+    # a step forward first gives the keyframe features a depth to verify against
+    seq = [(None, start), (Action.MOVE_FORWARD, start.moved(0.25, 0, 0))]
+    p = seq[-1][1]
+    for _ in range(3):
+        p = p.moved(0, 0, math.radians(30))
+        seq.append((Action.TURN_LEFT, p))
+    for i, (act, pose) in enumerate(seq):
+        geo = slam.track(_frame(apartment.renderer.render(pose.T_world_cam(H)).rgb, i), act)
+        assert geo.tracking_ok
+        poses.append(pose)
+    blank = np.zeros_like(apartment.renderer.render(start.T_world_cam(H)).rgb)
+    lost = slam.track(_frame(blank, len(seq)), None)
+    assert not lost.tracking_ok and slam.stats.lost_frames == 1
+    # back to the view after the step (90 deg from where tracking thinks it looks)
+    back = seq[1][1]
+    geo = slam.track(_frame(apartment.renderer.render(back.T_world_cam(H)).rgb, len(seq) + 1), None)
+    assert geo.tracking_ok and slam.stats.relocalisations == 1
+    est = Pose2D.from_T_world_cam(geo.T_world_cam)
+    # the map frame is the first frame's: compare with the truth expressed in it
+    f, left, dyaw = start.delta_to(back)
+    assert math.hypot(est.x_m - f, est.y_m - left) < 0.08
+    assert abs(math.degrees(est.yaw_rad - dyaw)) < 2.0
+
+
+def _textured(world: SimWorld, p: PlanarPose) -> bool:
+    g = _gray(world.renderer.render(p.T_world_cam(H)).rgb, (320, 240))
+    return len(OrbExtractor(FeatureConfig())(g)) > 300
+
+
+def test_blocked_move_is_detected_from_the_unchanged_image(apartment: SimWorld) -> None:
+    slam = MonocularSlam(apartment.renderer.intrinsics, H)
+    p = _starts(apartment, 1)[0]
+    rgb = apartment.renderer.render(p.T_world_cam(H)).rgb
+    slam.track(_frame(rgb, 0), None)
+    geo = slam.track(_frame(rgb, 1), Action.MOVE_FORWARD)
+    assert not geo.moved and geo.tracking_ok
+    assert np.allclose(geo.T_world_cam[:3, 3], [0, 0, H], atol=1e-6)
+
+
+def test_ate_agrees_with_evo() -> None:
+    from evo.core import metrics
+    from evo.core.trajectory import PoseTrajectory3D
+
+    rng = np.random.default_rng(3)
+    n = 60
+    t = np.linspace(0, 6, n)
+    ref = np.c_[np.cos(t) * 2, np.sin(t) * 1.5, np.zeros(n)]
+    c, s = math.cos(0.7), math.sin(0.7)
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    est = 0.8 * (ref + rng.normal(0, 0.05, ref.shape) * [1, 1, 0]) @ Rz.T + [1.0, -2.0, 0.0]
+    ours = trajectory_error(est[:, :2], ref[:, :2])
+    quat = np.tile([1.0, 0, 0, 0], (n, 1))
+    traj_ref = PoseTrajectory3D(ref, quat, t)
+    traj_est = PoseTrajectory3D(est, quat, t)
+    traj_est.align(traj_ref, correct_scale=True)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((traj_ref, traj_est))
+    assert ours.ate_rmse_m == pytest.approx(
+        ape.get_statistic(metrics.StatisticsType.rmse), rel=1e-6
+    )
+    assert ours.scale_error == pytest.approx(abs(1 - 1 / 0.8), rel=0.05)
+    with pytest.raises(ValueError):
+        umeyama(est[:1, :2], ref[:1, :2])
+
+
+class _NoPrivileged(SimEnv):
+    """A simulator whose ground truth must not be touched."""
+
+    @property
+    def privileged(self):  # type: ignore[no-untyped-def, override]
+        raise AssertionError("the RGB-only stack touched the simulator's privileged interface")
+
+
+def test_rgb_only_stack_never_touches_the_privileged_interface(
+    tiny_preset: Callable[[Preset], Preset],
+) -> None:
+    """Geometry and model perception (tiny random models) on a simulator that raises on any
+    ground-truth access; the same episode with the simulator's semantic sensor fails."""
+    world = SimWorld(
+        generate_scene(SceneConfig(seed=1, num_rooms=3)), SimConfig(camera=CameraConfig(320, 240))
+    )
+    env = _NoPrivileged(world, seed=0)
+    env.reset(AgentState(*_starts_xy(world)))
+    nav = build_sim_navigator(tiny_preset(get_preset("paper-rgb")), env, MiniLMTextEncoder())
+    res = nav.find("bed", max_steps=16)
+    assert res.steps >= 1 and nav.grids is not None
+    with pytest.raises(AssertionError, match="privileged"):
+        build_sim_navigator(get_preset("rgb"), env, MiniLMTextEncoder()).find("bed", max_steps=2)
+
+
+def _starts_xy(world: SimWorld) -> tuple[float, float, float]:
+    rows, cols = np.nonzero(world.navgrid.navigable)
+    k = len(rows) // 2
+    x, y = world.navgrid.to_world(rows[k], cols[k])
+    return float(x), float(y), 0.3
+
+
+def test_dead_reckoning_config_ignores_the_images(apartment: SimWorld) -> None:
+    dr = MonocularSlam(
+        apartment.renderer.intrinsics, H, MonocularSlamConfig(visual_correction=False)
+    )
+    p = _starts(apartment, 1)[0]
+    rgb = apartment.renderer.render(p.T_world_cam(H)).rgb
+    dr.track(_frame(rgb, 0), None)
+    geo = dr.track(_frame(rgb, 1), Action.MOVE_FORWARD)  # the image did not change
+    assert geo.moved and np.allclose(geo.T_world_cam[:3, 3], [0.25, 0, H])
