@@ -22,6 +22,7 @@ models (ModelPerceptionConfig, named presets in perception/models/config.py).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
@@ -239,11 +240,13 @@ def build_robot_navigator(
     env: Environment | RobotWithDepth,
     perception: Perception | None = None,
     seed: int = 0,
+    step: tuple[float, float] | None = None,
 ) -> Navigator:
     """A navigator for a real robot (e.g. over the HTTP bridge): RGB presets need only its
     camera; the others need a robot that serves depth and odometry. Perception comes from
     the preset's models unless given; the simulator's semantic sensor does not exist on a
-    robot, so sim presets need perception passed in."""
+    robot, so sim presets need perception passed in. step: the robot's forward step (m) and
+    turn (degrees), the motion prior of RGB-only tracking (default: Habitat's 0.25 m, 30)."""
     if perception is None:
         if not isinstance(preset.perception, ModelPerceptionConfig):
             raise ValueError(
@@ -257,6 +260,9 @@ def build_robot_navigator(
     assert intr is not None
     geometry: GeometryBackend
     if preset.geometry == GeometryKind.RGB:
+        if step is not None:
+            motion = replace(preset.slam.motion, forward_m=step[0], turn_rad=math.radians(step[1]))
+            preset = replace(preset, slam=replace(preset.slam, motion=motion))
         geometry = preset.geometry_for(env, intr)
     elif isinstance(env, DepthPoseSource):
         geometry = DepthPoseGeometry(env, intr, env.camera_height_m, preset.geometry_config)

@@ -96,7 +96,9 @@ def _robot_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigato
     else:
         robot = HttpRobotEnv(HttpRobotConfig(url, mode=settings.robot_mode, profile=profile))
     try:
-        nav = build_robot_navigator(preset, robot, seed=settings.start_seed)
+        nav = build_robot_navigator(
+            preset, robot, seed=settings.start_seed, step=(profile.forward_m, profile.turn_deg)
+        )
     except Exception:
         robot.close()
         raise

@@ -35,7 +35,12 @@ def serve(
     start_seed: Annotated[int | None, typer.Option(help="Seed of the random start pose.")] = None,
     width: Annotated[int | None, typer.Option(help="Camera width, pixels.")] = None,
     height: Annotated[int | None, typer.Option(help="Camera height, pixels.")] = None,
-    preset: Annotated[str | None, typer.Option(help="Navigation preset.")] = None,
+    preset: Annotated[
+        str | None,
+        typer.Option(
+            help="Navigation preset: privileged (default), rgb (camera only), paper, paper-rgb (models; a camera-only robot), ..."
+        ),
+    ] = None,
     robot_url: Annotated[
         str | None,
         typer.Option(

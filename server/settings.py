@@ -27,7 +27,7 @@ class ServerSettings:
     scene file; width / height: camera pixels; start_seed: the robot's random start pose.
     Limits: max_steps (per motion call), max_motion_calls, dry_run, confirm_motion (a
     motion call returns its plan and a token first, and moves when called again with it). output_dir: where each
-    motion call leaves a PNG of the map (None: nowhere). Model presets (paper): the
+    motion call leaves a PNG of the map (None: nowhere). Model presets (paper, paper-rgb): the
     detector / segmenter / embedder model ids or folders, offline mode and device. rerun: off, save:PATH.rrd, spawn or
     connect:ADDR (a recording of everything the navigator does). Transport: stdio, or
     streamable HTTP on host:port (loopback unless a bearer token is set)."""

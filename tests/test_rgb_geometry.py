@@ -27,7 +27,7 @@ from ranger.geometry.rgb.scale import FloorScale, FloorScaleConfig, fit_floor_he
 from ranger.geometry.rgb.slam import MonocularSlam, MonocularSlamConfig
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.planning.fmm import Pose2D
-from ranger.presets import Preset, build_sim_navigator, get_preset
+from ranger.presets import Preset, build_robot_navigator, build_sim_navigator, get_preset
 
 H = 0.88
 
@@ -278,3 +278,43 @@ def test_dead_reckoning_config_ignores_the_images(apartment: SimWorld) -> None:
     dr.track(_frame(rgb, 0), None)
     geo = dr.track(_frame(rgb, 1), Action.MOVE_FORWARD)  # the image did not change
     assert geo.moved and np.allclose(geo.T_world_cam[:3, 3], [0.25, 0, H])
+
+
+class _CameraOnly:
+    """A robot with a camera and wheels and nothing else (no depth, no odometry)."""
+
+    def __init__(self, env: SimEnv) -> None:
+        self._env = env
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        return self._env.intrinsics
+
+    @property
+    def camera_height_m(self) -> float:
+        return self._env.camera_height_m
+
+    def observe(self) -> Frame:
+        return self._env.observe()
+
+    def act(self, action: Action) -> None:
+        self._env.act(action)
+
+
+def test_a_camera_only_robot_needs_an_rgb_preset(
+    tiny_preset: Callable[[Preset], Preset],
+) -> None:
+    world = SimWorld(
+        generate_scene(SceneConfig(seed=1, num_rooms=3)), SimConfig(camera=CameraConfig(320, 240))
+    )
+    sim = SimEnv(world, seed=0)
+    sim.reset(AgentState(*_starts_xy(world)))
+    robot = _CameraOnly(sim)
+    with pytest.raises(ValueError, match="depth and odometry"):
+        build_robot_navigator(tiny_preset(get_preset("paper")), robot)
+    nav = build_robot_navigator(tiny_preset(get_preset("paper-rgb")), robot, step=(0.2, 20.0))
+    assert isinstance(nav.geometry, MonocularSlam)
+    motion = nav.geometry.config.motion
+    assert motion.forward_m == 0.2 and motion.turn_rad == pytest.approx(math.radians(20.0))
+    res = nav.find("bed", max_steps=3)
+    assert res.steps == 3 and nav.grids is not None
