@@ -318,3 +318,26 @@ def test_a_camera_only_robot_needs_an_rgb_preset(
     assert motion.forward_m == 0.2 and motion.turn_rad == pytest.approx(math.radians(20.0))
     res = nav.find("bed", max_steps=3)
     assert res.steps == 3 and nav.grids is not None
+
+
+def test_turning_full_circle_closes_a_loop(apartment: SimWorld) -> None:
+    """After a step (depth) and twelve 30-degree turns the camera looks where it started: the
+    new keyframe is matched with the first ones, a loop edge joins them and the pose graph
+    brings the heading back."""
+    start = next(p for p in _starts(apartment, 8) if _textured(apartment, p))
+    slam = MonocularSlam(apartment.renderer.intrinsics, H)
+    truth = [start, start.moved(0.25, 0, 0)]
+    acts: list[Action | None] = [None, Action.MOVE_FORWARD]
+    p = truth[-1]
+    for _ in range(12):
+        p = p.moved(0.0, 0.0, math.radians(30.5))  # the robot over-turns a little
+        truth.append(p)
+        acts.append(Action.TURN_LEFT)
+    geo = None
+    for i, (act, pose) in enumerate(zip(acts, truth, strict=True)):
+        geo = slam.track(_frame(apartment.renderer.render(pose.T_world_cam(H)).rgb, i), act)
+    assert geo is not None and slam.stats.loop_closures >= 1
+    est = Pose2D.from_T_world_cam(geo.T_world_cam)
+    true_yaw = truth[-1].yaw_rad - start.yaw_rad
+    err = (est.yaw_rad - true_yaw + math.pi) % (2 * math.pi) - math.pi
+    assert abs(math.degrees(err)) < 1.5

@@ -293,7 +293,18 @@ class MonocularSlam:
         new_kf = first or (not static and self._needs_keyframe(fit, tracking_ok, len(feats)))
         if new_kf:
             kf = self._add_keyframe(view, feats, depth)
+            before = kf.view.pose
             if cfg.loop_closure and cfg.visual_correction and not first and self._close_loop(kf):
+                # the recent views (sweep sources) move with the corrected keyframe; those
+                # that are keyframes were moved by the optimiser already
+                in_graph = {id(k.view) for k in self._keyframes.values()}
+                for v in self._recent:
+                    if id(v) not in in_graph:
+                        rel = before.delta_to(v.pose)
+                        moved_v = kf.view.pose.moved(*rel)
+                        v.pose = PlanarPose(
+                            moved_v.x_m, moved_v.y_m, moved_v.yaw_rad, v.pose.pitch_rad
+                        )
                 self._pose = kf.view.pose
                 pose = self._pose
                 T_world_cam = pose.T_world_cam(self._h)
