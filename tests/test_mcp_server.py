@@ -471,3 +471,22 @@ def test_confirmation_tokens_are_text_safe_and_do_not_outlive_a_move(
     assert not isinstance(session.find("bed", 2, confirm=ask_a.token), ConfirmationRequest)
     # the robot moved: the plan shown for "chair" no longer holds, its token is void
     assert isinstance(session.find("chair", 2, confirm=ask_b.token), ConfirmationRequest)
+
+
+async def test_find_object_with_the_camera_only_preset(
+    world: SimWorld, text: MiniLMTextEncoder
+) -> None:
+    """The same tool on RGB-only geometry: no depth, no pose from the simulator."""
+
+    def build(_: ServerSettings) -> RobotSession:
+        env = SimEnv(world, seed=0)
+        env.reset(_bed_start(world))
+        return RobotSession(build_sim_navigator(get_preset("rgb"), env, text))
+
+    async with Client(build_server(ServerSettings(preset="rgb"), build)) as c:
+        r = await c.call_tool("find_object", {"query": "bed", "max_steps": 150})
+        assert not r.is_error, _text(r)
+        res = r.structured_content
+        assert res is not None and res["found"] is True and res["object"]["label"] == "bed"
+        r = await c.call_tool("get_status", {})
+        assert not r.is_error and r.structured_content is not None
