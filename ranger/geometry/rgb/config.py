@@ -1,0 +1,89 @@
+"""Typed configuration of the RGB-only SLAM."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ranger.geometry.base import CONFIDENCE_THRESHOLD
+from ranger.geometry.rgb.depth import PlaneSweepConfig
+from ranger.geometry.rgb.features import FeatureConfig
+from ranger.geometry.rgb.planar import MotionModel
+from ranger.geometry.rgb.pose import PoseSolverConfig
+from ranger.geometry.rgb.pose_graph import PoseGraphConfig
+from ranger.geometry.rgb.scale import FloorScaleConfig
+
+#: quality (0-1) of a plane-sweep depth maps to confidence 1 + 2 q, so the maps' threshold
+#: (MASt3R's 1.9) keeps depths of quality >= MIN_QUALITY
+MIN_QUALITY = (CONFIDENCE_THRESHOLD - 1.0) / 2.0
+
+
+@dataclass(frozen=True)
+class MonocularSlamConfig:
+    """RGB-only geometry settings.
+
+    Attributes:
+        tracking_width_px / depth_width_px: internal resolutions for features and depth.
+        visual_correction: False gives dead reckoning (the commanded actions only; the
+            ablation), with depth still from the plane sweep.
+        loop_closure: look for loops on each new keyframe.
+        kf_match_frac: new keyframe when fewer of the keyframe's features stay matched.
+        loop_match_frac: a loop candidate needs this share of its features matched.
+        attach_inlier_ratio: relocalisation / loop needs this share of matches as inliers.
+        min_inliers: fewer inliers means tracking is lost for that frame.
+        guided_radius_px: search radius around the predicted position (tracking pixels).
+        default_depth_m: depth assumed for features without one, to predict where they go.
+        floor_hypothesis_m: features without depth whose ray meets the floor nearer than
+            this are tracked as floor points (metric from the camera height) while fewer
+            than min_depth_matches matches have a depth.
+        floor_snap: depths within this fraction of the floor's along their ray are put on
+            the floor in the point maps (farther ones are dropped).
+        static_tolerance: a forward move after which the image changed by less than this
+            (mean absolute grey levels) was blocked.
+        refine_sources: re-fit each plane-sweep pair's relative heading and baseline
+            direction on the matches between the two views.
+        confirm_depth / confirm_tolerance: only depths that agree with the active
+            keyframe's fused depth get a confidence that reaches the maps.
+        recent_views: earlier frames kept as plane-sweep sources.
+        max_keyframes: bound on the keyframes kept (the oldest are dropped).
+        min_keyframe_features: a lost frame with this many features starts a new keyframe.
+        min/max_source_baseline_m, max_source_angle_rad: which views can give depth.
+        depth_sources: views swept against per frame.
+        max_depth_m: farther points get no confidence.
+    """
+
+    tracking_width_px: int = 320
+    depth_width_px: int = 160
+    visual_correction: bool = True
+    loop_closure: bool = True
+    kf_match_frac: float = 0.333
+    loop_match_frac: float = 0.1
+    attach_inlier_ratio: float = 0.3
+    min_inliers: int = 20
+    guided_radius_px: float = 30.0
+    lost_radius_px: float = 80.0
+    default_depth_m: float = 2.5
+    floor_hypothesis_m: float = 3.0
+    min_depth_matches: int = 30
+    static_tolerance: float = 1.5
+    floor_snap: float = 0.2
+    confirm_depth: bool = True
+    refine_sources: bool = True
+    confirm_tolerance: float = 0.1
+    recent_views: int = 30
+    max_keyframes: int = 300
+    min_source_baseline_m: float = 0.15
+    max_source_baseline_m: float = 1.5
+    max_source_angle_rad: float = math.radians(40.0)
+    depth_sources: int = 2
+    max_depth_m: float = 6.0
+    min_keyframe_features: int = 100
+    loop_min_gap: int = 8
+    loop_radius_m: float = 3.0
+    retrieval_candidates: int = 3
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    solver: PoseSolverConfig = field(default_factory=PoseSolverConfig)
+    sweep: PlaneSweepConfig = field(default_factory=PlaneSweepConfig)
+    floor: FloorScaleConfig = field(default_factory=FloorScaleConfig)
+    graph: PoseGraphConfig = field(default_factory=PoseGraphConfig)
+    motion: MotionModel = field(default_factory=MotionModel)
