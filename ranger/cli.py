@@ -548,6 +548,12 @@ def bench_geometry(
     max_steps: Annotated[int, typer.Option(help="Step limit per episode.")] = 300,
     width: WidthOpt = 640,
     height: HeightOpt = 480,
+    query: Annotated[
+        str | None,
+        typer.Option(
+            help="What the driver looks for (default: the episode's category); one the scenes lack, e.g. 'fire extinguisher', makes every run last max_steps."
+        ),
+    ] = None,
     json_out: Annotated[
         Path | None,
         typer.Option("--json", help="Write the report (with per-episode records) here."),
@@ -564,7 +570,7 @@ def bench_geometry(
         run_geometry_bench,
     )
 
-    cfg = GeometryBenchConfig(scenes, episodes_per_scene, seed, max_steps, width, height)
+    cfg = GeometryBenchConfig(scenes, episodes_per_scene, seed, max_steps, width, height, query)
     bar = tqdm(total=scenes * episodes_per_scene, desc="geometry", unit="ep", file=sys.stderr)
     try:
         report = run_geometry_bench(cfg, lambda done, total: bar.update(1))

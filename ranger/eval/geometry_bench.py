@@ -40,7 +40,9 @@ DEFAULT_BACKENDS: Mapping[str, MonocularSlamConfig] = {
 
 @dataclass(frozen=True)
 class GeometryBenchConfig:
-    """Scenes seed .. seed + scenes - 1, episodes per scene, step limit, camera size."""
+    """Scenes seed .. seed + scenes - 1, episodes per scene, step limit, camera size; query:
+    what the driving navigator looks for (None: the episode's category; something the scene
+    does not hold makes it explore for the whole step limit)."""
 
     scenes: int = 3
     episodes_per_scene: int = 2
@@ -48,6 +50,7 @@ class GeometryBenchConfig:
     max_steps: int = 300
     width: int = 640
     height: int = 480
+    query: str | None = None
     backends: Mapping[str, MonocularSlamConfig] = field(default_factory=lambda: DEFAULT_BACKENDS)
 
 
@@ -162,7 +165,7 @@ def run_geometry_bench(
                 perception.embedder,
                 replace(driver.navigator, settings=replace(driver.navigator.settings, seed=seed)),
             )
-            nav.find(ep.category.replace("_", " "), cfg.max_steps)
+            nav.find(cfg.query or ep.category.replace("_", " "), cfg.max_steps)
             truth = np.asarray(shadow.truth)
             path = float(np.linalg.norm(np.diff(truth, axis=0), axis=1).sum())
             for name, b in backends.items():
@@ -213,6 +216,7 @@ def run_geometry_bench(
         "scenes": cfg.scenes,
         "episodes_per_scene": cfg.episodes_per_scene,
         "max_steps": cfg.max_steps,
+        "query": cfg.query,
         "resolution": f"{cfg.width}x{cfg.height}",
         "commit": git_commit(),
         "summary": summary,
