@@ -341,3 +341,19 @@ def test_turning_full_circle_closes_a_loop(apartment: SimWorld) -> None:
     true_yaw = truth[-1].yaw_rad - start.yaw_rad
     err = (est.yaw_rad - true_yaw + math.pi) % (2 * math.pi) - math.pi
     assert abs(math.degrees(err)) < 1.5
+
+
+def test_an_off_centre_principal_point(apartment: SimWorld) -> None:
+    """Regression: the keyframes' depth maps took their size from the principal point
+    (2 cx x 2 cy), which for a real camera's calibration is not the image size."""
+    intr = apartment.renderer.intrinsics
+    calibrated = CameraIntrinsics(intr.width, intr.height, intr.fx, intr.fy, 300.0, 252.0)
+    slam = MonocularSlam(calibrated, H)
+    start = next(p for p in _starts(apartment, 6) if _textured(apartment, p))
+    seq = [(None, start), (Action.MOVE_FORWARD, start.moved(0.25, 0, 0))]
+    seq.append((Action.MOVE_FORWARD, seq[-1][1].moved(0.25, 0, 0)))
+    geo = None
+    for i, (act, pose) in enumerate(seq):
+        geo = slam.track(_frame(apartment.renderer.render(pose.T_world_cam(H)).rgb, i), act)
+    assert geo is not None and geo.point_map is not None
+    assert geo.point_map.confidence.shape == (120, 160)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from ranger.geometry.base import CONFIDENCE_THRESHOLD
 from ranger.geometry.rgb.depth import PlaneSweepConfig
 from ranger.geometry.rgb.features import FeatureConfig
@@ -13,8 +15,13 @@ from ranger.geometry.rgb.pose import PoseSolverConfig
 from ranger.geometry.rgb.pose_graph import PoseGraphConfig
 from ranger.geometry.rgb.scale import FloorScaleConfig
 
-#: quality (0-1) of a plane-sweep depth maps to confidence 1 + 2 q, so the maps' threshold
-#: (MASt3R's 1.9) keeps depths of quality >= MIN_QUALITY
+
+def confidence(quality: np.ndarray) -> np.ndarray:
+    """The maps' confidence (MASt3R's scale) of a plane-sweep depth of quality 0-1."""
+    return (1.0 + 2.0 * quality).astype(np.float32)
+
+
+#: the quality whose confidence reaches the maps' threshold (1.9)
 MIN_QUALITY = (CONFIDENCE_THRESHOLD - 1.0) / 2.0
 
 

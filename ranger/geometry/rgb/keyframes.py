@@ -58,20 +58,22 @@ class KeyframeDepth:
 
     Args:
         K_depth: intrinsics at the depth resolution.
+        rays_z1: (h, w, 3) pixel rays with z = 1 at the depth resolution.
         track_width_px: width of the tracking resolution (feature pixels).
         camera_height_m: the camera's height (poses put the camera there).
         min_quality: depths of lower quality are ignored.
     """
 
     def __init__(
-        self, K_depth: np.ndarray, track_width_px: int, camera_height_m: float, min_quality: float
+        self,
+        K_depth: np.ndarray,
+        rays_z1: np.ndarray,
+        track_width_px: int,
+        camera_height_m: float,
+        min_quality: float,
     ) -> None:
         self._K = K_depth
-        w, h = round(2 * K_depth[0, 2]), round(2 * K_depth[1, 2])
-        u = (np.arange(w) + 0.5 - K_depth[0, 2]) / K_depth[0, 0]
-        v = (np.arange(h) + 0.5 - K_depth[1, 2]) / K_depth[1, 1]
-        uu, vv = np.meshgrid(u, v)
-        self.rays_z1 = np.stack([uu, vv, np.ones_like(uu)], axis=-1)
+        self._rays = rays_z1
         self._track_w = track_width_px
         self._h = camera_height_m
         self._q = min_quality
@@ -113,7 +115,7 @@ class KeyframeDepth:
         """Pixels (flat indices into d) of the good depths of a view at T_world_cam that land
         in the keyframe, their keyframe pixel (u, v) and depth there."""
         idx = np.flatnonzero(good)
-        P = self.rays_z1.reshape(-1, 3)[idx] * d.ravel()[idx][:, None]
+        P = self._rays.reshape(-1, 3)[idx] * d.ravel()[idx][:, None]
         T = np.linalg.solve(kf.view.pose.T_world_cam(self._h), T_world_cam)
         Pk = P @ T[:3, :3].T + T[:3, 3]
         z = Pk[:, 2]

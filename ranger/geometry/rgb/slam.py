@@ -27,7 +27,7 @@ import numpy as np
 from ranger.camera import CameraIntrinsics
 from ranger.envs.base import Action, Frame
 from ranger.geometry.base import CONFIDENCE_THRESHOLD, GeometryEstimate, PointMap
-from ranger.geometry.rgb.config import MIN_QUALITY, MonocularSlamConfig
+from ranger.geometry.rgb.config import MIN_QUALITY, MonocularSlamConfig, confidence
 from ranger.geometry.rgb.dense import DenseDepth
 from ranger.geometry.rgb.features import Features, OrbExtractor, match_global, match_guided
 from ranger.geometry.rgb.keyframes import Keyframe, KeyframeDepth, View, global_descriptor
@@ -51,12 +51,6 @@ class SlamStats:
     loop_closures: int
     depth_frames: int
     scale: float
-
-
-#: quality (0-1) of a plane-sweep depth maps to confidence 1 + 2 q, so the maps' threshold
-#: (MASt3R's 1.9) keeps depths of quality >= 0.45
-def _confidence(quality: np.ndarray) -> np.ndarray:
-    return (1.0 + 2.0 * quality).astype(np.float32)
 
 
 def _unchanged(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
@@ -88,7 +82,9 @@ class MonocularSlam:
         rays = intrinsics.scaled(*self._depth_size).pixel_rays()
         w, h = self._depth_size
         self._rays_z1 = (rays / rays[:, 2:3]).reshape(h, w, 3)
-        self._kf_depth = KeyframeDepth(K_depth, self._track_size[0], camera_height_m, MIN_QUALITY)
+        self._kf_depth = KeyframeDepth(
+            K_depth, self._rays_z1, self._track_size[0], camera_height_m, MIN_QUALITY
+        )
         self._K_depth = K_depth
         self._orb = OrbExtractor(cfg.features)
         self.reset()
@@ -218,7 +214,7 @@ class MonocularSlam:
             d, q = self._dense.snap_to_floor(depth[0], T_world_cam), depth[1]
             self._depth_frames += 1
             pts = self._rays_z1 * np.where(np.isfinite(d), d, 0.0)[..., None]
-            conf = np.where(np.isfinite(d) & (d < cfg.max_depth_m), _confidence(q), 0.0)
+            conf = np.where(np.isfinite(d) & (d < cfg.max_depth_m), confidence(q), 0.0)
             if cfg.confirm_depth:
                 # unconfirmed depths stay just below the maps' threshold
                 cap = CONFIDENCE_THRESHOLD - 0.1
