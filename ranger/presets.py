@@ -82,21 +82,35 @@ VOCABULARY: tuple[str, ...] = OBJECTNAV_CATEGORIES + tuple(
 )
 
 _BASE = NavigatorConfig(settings=NavigatorSettings(vocabulary=VOCABULARY))
-#: monocular depth is noisier than a depth sensor: a thicker floor band, more hits per
-#: obstacle cell and a shorter range (depth error grows with the square of the distance)
-_RGB = replace(
+# the models are too slow for every frame; the paper runs them on keyframes
+_PAPER = replace(
     _BASE,
-    grid=replace(
-        _BASE.grid,
-        obstacle_band_m=(0.12, 1.5),
-        floor_tolerance_m=0.08,
-        min_hits=3,
-        max_range_m=4.0,
-    ),
-    settings=replace(_BASE.settings, mask_depth_band=0.2),
-    # objects are mapped from the near surface that monocular depth sees: stop a bit closer
-    planner=replace(_BASE.planner, approach_m=0.6),
+    settings=replace(_BASE.settings, perceive_every_frame=False),
+    memory=replace(_BASE.memory, keep_images=True),
 )
+
+
+def _monocular(nav: NavigatorConfig) -> NavigatorConfig:
+    """A navigator configuration for RGB-only geometry. Monocular depth is noisier than a
+    depth sensor: a thicker floor band, more hits per obstacle cell, a shorter range (depth
+    error grows with the square of the distance), a detection's points kept near its median
+    depth, and objects (mapped from the near surface that monocular depth sees) approached
+    a bit closer."""
+    return replace(
+        nav,
+        grid=replace(
+            nav.grid,
+            obstacle_band_m=(0.12, 1.5),
+            floor_tolerance_m=0.08,
+            min_hits=3,
+            max_range_m=4.0,
+        ),
+        settings=replace(nav.settings, mask_depth_band=0.2),
+        planner=replace(nav.planner, approach_m=0.6),
+    )
+
+
+_RGB = _monocular(_BASE)
 
 PRESETS: Mapping[str, Preset] = MappingProxyType(
     {
@@ -138,29 +152,14 @@ PRESETS: Mapping[str, Preset] = MappingProxyType(
             "paper",
             "true depth + pose, GroundingDINO + SlimSAM + CLIP on keyframes, full planner",
             perception=MODEL_PERCEPTION_PRESETS["paper"],
-            # the models are too slow for every frame; the paper runs them on keyframes
-            navigator=replace(
-                _BASE,
-                settings=replace(_BASE.settings, perceive_every_frame=False),
-                memory=replace(_BASE.memory, keep_images=True),
-            ),
+            navigator=_PAPER,
         ),
-    }
-)
-PRESETS = MappingProxyType(
-    {
-        **PRESETS,
-        "paper-rgb": replace(
-            PRESETS["paper"],
-            name="paper-rgb",
-            description="RGB-only geometry, GroundingDINO + SlimSAM + CLIP on keyframes, full planner",
-            geometry=GeometryKind.RGB,
-            navigator=replace(
-                PRESETS["paper"].navigator,
-                grid=_RGB.grid,
-                planner=_RGB.planner,
-                settings=replace(PRESETS["paper"].navigator.settings, mask_depth_band=0.2),
-            ),
+        "paper-rgb": Preset(
+            "paper-rgb",
+            "RGB-only geometry, GroundingDINO + SlimSAM + CLIP on keyframes, full planner",
+            GeometryKind.RGB,
+            perception=MODEL_PERCEPTION_PRESETS["paper"],
+            navigator=_monocular(_PAPER),
         ),
     }
 )

@@ -52,6 +52,14 @@ class DepthResult:
     on_floor: np.ndarray
 
 
+def _finite_mean(x: np.ndarray, empty: float) -> np.ndarray:
+    """Mean over the first axis of the finite entries; `empty` where there are none."""
+    fin = np.isfinite(x)
+    n = fin.sum(axis=0)
+    total = np.where(fin, x, 0.0).sum(axis=0)
+    return np.where(n > 0, total / np.maximum(n, 1), empty).astype(np.float32)
+
+
 def _box(img: np.ndarray, k: int) -> np.ndarray:
     return cv2.boxFilter(img, cv2.CV_32F, (k, k), borderType=cv2.BORDER_REFLECT)
 
@@ -135,10 +143,7 @@ def plane_sweep(
         for p, d in enumerate(depths):
             H = K @ (R + np.outer(t, n) / d) @ Kinv
             per[si, p] = _plane_cost(ref, mu_i, var_i, img, H, pix, k)
-    fin = np.isfinite(per)
-    n_seen = fin.sum(axis=0)
-    total = np.where(fin, per, 0.0).sum(axis=0)
-    cost = np.where(n_seen > 0, total / np.maximum(n_seen, 1), np.nan).astype(np.float32)
+    cost = _finite_mean(per, np.nan)
     valid = np.isfinite(cost).mean(axis=0) >= 0.6
     c = np.where(np.isfinite(cost), cost, 2.0)
     best = c.argmin(axis=0)
@@ -163,7 +168,8 @@ def plane_sweep(
     quality = (zncc_best * distinct).astype(np.float32)
     # how far a 10% depth change moves the pixel in the best source: below a pixel the
     # baseline cannot tell depths apart (near the epipole, far away, short baselines)
-    rays = (Kinv @ pix).T.reshape(h, w, 3)
+    rays_flat = (Kinv @ pix).T
+    rays = rays_flat.reshape(h, w, 3)
     sens = np.zeros((h, w))
     for R, t in homs:
         a = rays * depth[..., None].astype(np.float64)
@@ -187,24 +193,21 @@ def plane_sweep(
     is_floor = np.zeros((h, w), bool)
     if floor is not None:
         nf, df = floor
-        ray_n = (Kinv @ pix).T @ nf  # n . (z-normalised ray)
+        ray_n = rays_flat @ nf  # n . (z-normalised ray)
         fl = np.stack(
             [
                 _plane_cost(ref, mu_i, var_i, img, K @ (R + np.outer(t, nf) / df) @ Kinv, pix, k)
                 for (img, _), (R, t) in zip(sources, homs, strict=True)
             ]
         )
-        seen = np.isfinite(fl)
-        c_floor = np.where(
-            seen.any(0), np.where(seen, fl, 0).sum(0) / np.maximum(seen.sum(0), 1), 2.0
-        )
+        c_floor = _finite_mean(fl, 2.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             d_floor = np.where(ray_n > 1e-3, df / ray_n, np.inf).reshape(h, w)
         is_floor = (
             texture
             & np.isfinite(d_floor)
             & (d_floor < config.max_depth_m)
-            & (c_floor <= np.minimum(c1, 2.0) + config.floor_margin)
+            & (c_floor <= c1 + config.floor_margin)
             & (c_floor <= 1.0 - config.floor_min_zncc)
         )
         depth[is_floor] = d_floor[is_floor]

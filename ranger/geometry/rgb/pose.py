@@ -70,6 +70,19 @@ class MatchSet:
     def __len__(self) -> int:
         return len(self.cur_uv)
 
+    @property
+    def on_floor(self) -> np.ndarray:
+        """(M,) bool: the floor-hypothesis matches (none when not given)."""
+        if self.floor_hypothesis is None:
+            return np.zeros(len(self), bool)
+        return self.floor_hypothesis
+
+
+def _project(K: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """(M, 2) pixels of camera points (depths clamped to 5 cm: behind stays finite)."""
+    z = np.maximum(P[:, 2], 0.05)
+    return np.c_[P[:, 0] / z, P[:, 1] / z] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+
 
 class _Residuals:
     def __init__(
@@ -87,8 +100,7 @@ class _Residuals:
         self.x1 = np.c_[m.ref_uv, np.ones(len(m))] @ Kinv.T
         self.x2 = np.c_[m.cur_uv, np.ones(len(m))] @ Kinv.T
         self.known = np.isfinite(m.ref_depth_m)
-        fh = m.floor_hypothesis if m.floor_hypothesis is not None else np.zeros(len(m), bool)
-        self.floor_hyp = fh[self.known]
+        self.floor_hyp = m.on_floor[self.known]
         self.P = self.x1[self.known] * m.ref_depth_m[self.known, None]
         self.sigma_known = np.where(self.floor_hyp, cfg.sigma_floor_px, cfg.sigma_px)[:, None]
         self.f = float(m.K[0, 0])
@@ -109,9 +121,7 @@ class _Residuals:
         out = np.zeros((len(self.m), 2))
         if self.known.any():
             scale = np.where(self.floor_hyp, 1.0, np.exp(p[3]))[:, None]
-            Pc = (self.P * scale) @ R.T + t
-            z = np.maximum(Pc[:, 2], 0.05)
-            uv = np.c_[Pc[:, 0] / z, Pc[:, 1] / z] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+            uv = _project(K, (self.P * scale) @ R.T + t)
             out[self.known] = (uv - self.m.cur_uv[self.known]) / self.sigma_known
         unk = ~self.known
         if unk.any():
@@ -125,9 +135,7 @@ class _Residuals:
                 den = np.sqrt(Ex1[:, 0] ** 2 + Ex1[:, 1] ** 2 + Etx2[:, 0] ** 2 + Etx2[:, 1] ** 2)
                 out[unk, 0] = num / np.maximum(den, 1e-12) * self.f / cfg.sigma_epipolar_px
             else:
-                q = x1 @ R.T
-                z = np.maximum(q[:, 2], 0.05)
-                uv = np.c_[q[:, 0] / z, q[:, 1] / z] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+                uv = _project(K, x1 @ R.T)
                 out[unk] = (uv - self.m.cur_uv[unk]) / cfg.sigma_inf_px
         return out
 
@@ -169,13 +177,9 @@ def fit_planar_pose(
     """The planar pose of the current camera that best explains the matches and the prior."""
     res = _Residuals(matches, camera_height_m, pitch_rad, prior, prior_sigma, config)
     c = config.cauchy
-    hard = (
-        matches.floor_hypothesis
-        if matches.floor_hypothesis is not None
-        else np.zeros(len(matches), bool)
-    )
+    hard = matches.on_floor
     best: PoseFit | None = None
-    steps = np.array([1e-4, 1e-4, 1e-4, 1e-4])
+    step = 1e-4  # numerical Jacobian (meters, radians, log scale)
     for start in starts:
         p = np.r_[start.vector.astype(np.float64), 0.0]
         for _ in range(config.iterations):
@@ -186,13 +190,12 @@ def fit_planar_pose(
             J = np.empty((len(r0), 4))
             for k in range(4):
                 q = p.copy()
-                q[k] += steps[k]
-                J[:, k] = (res.stacked(q) - r0) / steps[k]
+                q[k] += step
+                J[:, k] = (res.stacked(q) - r0) / step
             A = J.T @ (J * w[:, None]) + 1e-6 * np.eye(4)
             delta = -np.linalg.solve(A, J.T @ (w * r0))
             # a Gauss-Newton step larger than the prior's reach is a bad linearisation
-            delta[:2] = np.clip(delta[:2], -0.3, 0.3)
-            delta[2:] = np.clip(delta[2:], -0.3, 0.3)
+            delta = np.clip(delta, -0.3, 0.3)
             p = p + delta
             p[2] = wrap(float(p[2]))
             if np.abs(delta[:2]).max() < 1e-4 and abs(delta[2]) < 1e-5:
