@@ -314,13 +314,13 @@ class Navigator:
         masks = self.segmenter.segment(frame, dets, point_map)
         feats = self.embedder.embed_regions(frame, masks)
         trusted = point_map.confidence >= CONFIDENCE_THRESHOLD
+        band = self.config.settings.mask_depth_band
+        z = point_map.points_cam[..., 2]
         obs = []
         for d, m, f in zip(dets, masks, feats, strict=True):
             ms = mask_on_grid(m, point_map, self.intrinsics) & trusted
-            band = self.config.settings.mask_depth_band
             if band is not None and ms.sum() >= 3:
                 # window-matched depth bleeds across object edges: keep the object's layer
-                z = point_map.points_cam[..., 2]
                 med = float(np.median(z[ms]))
                 ms &= np.abs(z - med) <= max(0.25, band * med)
             if ms.sum() < 3:
