@@ -14,6 +14,9 @@ import cv2
 import numpy as np
 
 from ranger.camera import CameraIntrinsics
+from ranger.context.attach import AttachConfig, AttachReport, PriorAttacher
+from ranger.context.place import PlaceIndex, PlaceIndexConfig
+from ranger.context.prior import PriorMap, absorb_grids, absorb_index, absorb_keyframes
 from ranger.envs.base import Action, Environment, Frame
 from ranger.geometry.base import (
     CONFIDENCE_THRESHOLD,
@@ -181,6 +184,8 @@ class NavigatorConfig:
     local: LocalPlannerConfig = field(default_factory=LocalPlannerConfig)
     memory: MemoryConfig = field(default_factory=MemoryConfig)
     settings: NavigatorSettings = field(default_factory=NavigatorSettings)
+    place: PlaceIndexConfig = field(default_factory=PlaceIndexConfig)
+    attach: AttachConfig = field(default_factory=AttachConfig)
 
 
 class Navigator:
@@ -237,6 +242,10 @@ class Navigator:
         self.trajectory: list[Pose2D] = []
         self.last_frame: Frame | None = None
         self.last_T_world_cam: np.ndarray | None = None
+        self.last_estimate: GeometryEstimate | None = None
+        #: keyframes of the live map, for attaching videos added later
+        self.place_index = PlaceIndex(self.intrinsics, self.config.place)
+        self._attacher = PriorAttacher(self.config.attach)
         self.steps = 0
         self._call_start = 0
         self._last_action: Action | None = None
@@ -273,9 +282,19 @@ class Navigator:
         with self.lock:
             self._integrate(frame)
 
+    def ingest(self, frame: Frame) -> GeometryEstimate:
+        """Map a frame that no action of this navigator produced (a video's): the geometry
+        gets no command. Returns the geometry's estimate."""
+        with self.lock:
+            self._last_action = None
+            self._integrate(frame)
+            assert self.last_estimate is not None
+            return self.last_estimate
+
     def _integrate(self, frame: Frame) -> None:
         self.last_frame = frame
         geo = self.geometry.track(frame, self._last_action)
+        self.last_estimate = geo
         self.last_T_world_cam = geo.T_world_cam
         if self.grids is None:
             self.grids = OccupancyGrids(
@@ -291,9 +310,52 @@ class Navigator:
             self._blocked_in_row += 1
         elif self._last_action == Action.MOVE_FORWARD:
             self._blocked_in_row = 0
+        if self._attacher.pending and geo.tracking_ok:
+            for prior, T in self._attacher.offer_frame(
+                frame.rgb, geo.T_world_cam, self.env.camera_height_m, pose.pitch_rad, self.steps
+            ):
+                self._merge(prior, T)
         if geo.is_keyframe or self.config.settings.perceive_every_frame:
             self._perceive(frame, geo)
         self.trajectory.append(pose)
+
+    def look(self) -> None:
+        """Observe once if nothing has been seen yet (looking does not move the robot)."""
+        if self.grids is None:
+            self._observe()
+
+    # -- contextual video --------------------------------------------------------------------
+    def add_prior(self, prior: PriorMap) -> AttachReport:
+        """Add a video's prior map. It is merged at once when its keyframes are recognised in
+        the live map, else it stays pending and every tracked frame tries to attach it (see
+        ranger.context.attach); until then the robot explores as without it. The prior is
+        not changed, so one preview can serve several episodes."""
+        with self.lock:
+            self._attacher.add(prior)
+            if self.grids is not None:
+                self._attach_by_index()
+            return self._attacher.report(prior)
+
+    @property
+    def attachments(self) -> tuple[AttachReport, ...]:
+        """One report per prior added since reset(), in order."""
+        return self._attacher.reports()
+
+    def _attach_by_index(self) -> None:
+        for prior, T in self._attacher.offer_index(self.place_index, self.steps):
+            self._merge(prior, T)
+
+    def _merge(self, prior: PriorMap, T_live_prior: np.ndarray) -> None:
+        assert self.grids is not None
+        absorb_grids(self.grids, prior.grids, T_live_prior)
+        self.objects.absorb(prior.objects, T_live_prior, self.steps)
+        kfs = absorb_keyframes(self.memory, prior.keyframes, T_live_prior)
+        if self._value is not None:
+            self._value.add_keyframes(kfs)
+        absorb_index(self.place_index, prior.index, T_live_prior)
+        if self._attacher.pending:
+            # the others may match what this one brought
+            self._attach_by_index()
 
     def _prompt(self) -> list[str]:
         goal = self._goal_text
@@ -357,6 +419,9 @@ class Navigator:
             self.memory.add(kf)
             if self._value is not None:
                 self._value.add_keyframes([kf])
+            self.place_index.add(
+                self.place_index.entry(frame.rgb, geo.T_world_cam, pm, self.env.camera_height_m)
+            )
 
     def detect_in_memory(
         self, query: str, cancel: threading.Event | None = None, chunk: int = 8
@@ -734,15 +799,20 @@ class Navigator:
         turn = turn_toward(pose, target.xy[0], target.xy[1], tol)
         if turn is not None:
             return turn
-        if target.mode in (Mode.GOAL, Mode.NAVIGATE):
-            return Action.STOP
-        # verification: look down at low objects, otherwise keep looking until the
-        # counters confirm it (it becomes a goal) or reject it (blacklisted)
         o = self.objects.get(target.object_id) if target.object_id is not None else None
+        if target.mode == Mode.NAVIGATE or (
+            target.mode == Mode.GOAL and (o is None or not o.unverified)
+        ):
+            return Action.STOP
+        # verification (a weak detection, or an object only a video showed): look down at
+        # low objects, otherwise keep looking until the counters confirm it (it becomes a
+        # goal) or reject it (blacklisted)
         if o is not None and o.center[2] < 0.45 and pose.pitch_rad > -0.1:
             return Action.LOOK_DOWN
         if o is not None and o.n_in_view >= self.config.planner.tau_obs * 2:
             self.planner.ban(target.key, "not confirmed on arrival")
+            if o.unverified:
+                self.objects.remove(o.id)  # a video's object that is not (or no longer) there
             return None
         return Action.TURN_LEFT if (self.steps // 2) % 2 == 0 else Action.TURN_RIGHT
 

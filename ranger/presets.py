@@ -30,9 +30,12 @@ from types import MappingProxyType
 from typing import Protocol
 
 from ranger.camera import CameraIntrinsics
+from ranger.context.access import VideoInputs
+from ranger.context.video import VideoStream
 from ranger.envs.base import Environment
 from ranger.envs.sim.categories import DISTRACTOR_CATEGORIES, OBJECTNAV_CATEGORIES
-from ranger.envs.sim.env import SimEnv
+from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.envs.sim.video import TourPlayback
 from ranger.geometry.base import GeometryBackend
 from ranger.geometry.depth_pose import DepthPoseGeometry, DepthPoseSource
 from ranger.geometry.privileged import PrivilegedGeometry, PrivilegedGeometryConfig
@@ -273,3 +276,38 @@ def build_robot_navigator(
     return Navigator(
         env, geometry, perception.detector, perception.segmenter, perception.embedder, cfg, intr
     )
+
+
+class SimVideoAdapter:
+    """Videos on the built-in simulator (VideoAdapter): the semantic sensor, and the
+    privileged presets' geometry, read the tour's recorded poses (``<video>.poses.json``,
+    written by ``ranger sim video``); the RGB presets' geometry reads only the frames."""
+
+    def __init__(
+        self, preset: Preset, world: SimWorld, text: MiniLMTextEncoder, seed: int = 0
+    ) -> None:
+        self._preset = preset
+        self._world = world
+        self._text = text
+        self._seed = seed
+
+    def inputs(self, stream: VideoStream) -> VideoInputs:
+        try:
+            playback = TourPlayback.for_video(self._world, stream.source)
+        except ValueError as err:
+            raise ValueError(
+                f"{err} (the simulator's semantic sensor needs the tour's poses file beside the video)"
+            ) from None
+        p = self._preset
+        perception = (
+            p.perception.setup(playback, self._text, self._seed)
+            if isinstance(p.perception, SimPerceptionConfig)
+            else None
+        )
+        geometry: GeometryBackend | None = None
+        if p.geometry != GeometryKind.RGB:
+            intr = self._world.renderer.intrinsics
+            geometry = DepthPoseGeometry(
+                playback, intr, self._world.config.agent.camera_height_m, p.geometry_config
+            )
+        return VideoInputs(playback.follow(stream), perception, geometry)

@@ -59,6 +59,9 @@ class OccupancyGrids:
         self.known_free = np.zeros(self.shape, dtype=bool)
         self.blocked = np.zeros(self.shape, dtype=bool)  # from collisions
         self.visited = np.zeros(self.shape, dtype=bool)  # cells the robot's centre has been on
+        # cells a prior map (a contextual video) observed: frontiers look past them first
+        self.prior_seen = np.zeros(self.shape, dtype=bool)
+        self.has_prior = False
         self._last_cell: tuple[int, int] | None = None
         self.version = 0  # bumped on every change; caches key on it
         self._lo = [n, n]  # bounding box (rows, cols) of everything observed so far
@@ -69,6 +72,10 @@ class OccupancyGrids:
         self._lo = [min(self._lo[0], r0), min(self._lo[1], c0)]
         self._hi = [max(self._hi[0], r1), max(self._hi[1], c1)]
         self.version += 1
+
+    def note_extent(self, r0: int, c0: int, r1: int, c1: int) -> None:
+        """Cells (rows r0..r1, columns c0..c1) were written from outside (a merged map)."""
+        self._grow(r0, c0, r1, c1)
 
     def window(self, margin_m: float = 1.5) -> tuple[slice, slice]:
         """Row / column slices around everything observed, plus a margin."""
@@ -250,10 +257,13 @@ class OccupancyGrids:
             self.blocked[row, col] = True
             self.version += 1
 
-    def frontiers(self) -> list[Frontier]:
-        """Clusters of explored free cells that touch unexplored cells."""
+    def frontiers(self, use_prior: bool = True) -> list[Frontier]:
+        """Clusters of explored free cells that touch unexplored cells; with use_prior, what
+        a prior map observed counts as explored."""
         rs, cs = self.window(0.2)
         known = self.explored[rs, cs] | self.known_free[rs, cs]
+        if use_prior and self.has_prior:
+            known |= self.prior_seen[rs, cs]
         free = known & ~self.obstacle[rs, cs]
         near_unknown = cv2.dilate((~known).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         front = free & near_unknown

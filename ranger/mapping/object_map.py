@@ -12,7 +12,7 @@ the max over observations and the label the most frequent one.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,7 +48,8 @@ class ObjectObservation:
 @dataclass(eq=False)
 class MappedObject:
     """A fused object. Counters: detections merged into it, times it was in view, and times it
-    was in view but not detected (used to reject false positives)."""
+    was in view but not detected (used to reject false positives). unverified: known only
+    from a prior map (a contextual video), not detected live yet."""
 
     id: int
     points: np.ndarray
@@ -60,6 +61,7 @@ class MappedObject:
     n_missed: int = 0
     first_step: int = 0
     last_step: int = 0
+    unverified: bool = False
 
     @property
     def label(self) -> str:
@@ -189,6 +191,54 @@ class ObjectMap:
             best.label_counts[obs.label] += 1
             best.n_detections += 1
             best.last_step = step
+            best.unverified = False
+            ids.append(best.id)
+        return ids
+
+    def absorb(
+        self, objects: Iterable[MappedObject], T_dst_src: np.ndarray, step: int
+    ) -> list[int]:
+        """Moved copies of another map's objects (T_dst_src, 4x4), fused with a matching
+        object here by the same association rule as detections, else added. The copies are
+        unverified and their in-view counters start at zero, so only what the robot sees
+        decides whether they are confirmed; the sources are left unchanged. Returns the ids."""
+        c = self.config
+        ids = []
+        for src in objects:
+            pts = src.points @ T_dst_src[:3, :3].T + T_dst_src[:3, 3]
+            obs = ObjectObservation(src.label, src.confidence, pts, src.feature)
+            best, best_s = None, -np.inf
+            for o in self._objects.values():
+                s = self.similarity(o, obs)
+                if s > best_s:
+                    best, best_s = o, s
+            if best is None or best_s < c.tau:
+                oid = self._next_id
+                self._next_id += 1
+                self._objects[oid] = MappedObject(
+                    oid,
+                    pts,
+                    src.feature.copy(),
+                    src.confidence,
+                    Counter(src.label_counts),
+                    src.n_detections,
+                    0,
+                    0,
+                    step,
+                    step,
+                    True,
+                )
+                ids.append(oid)
+                continue
+            n, m = best.n_detections, src.n_detections
+            best.feature = normalize(best.feature * n + src.feature * m).astype(np.float32)
+            merged = voxel_downsample(np.vstack([best.points, pts]), c.voxel_m)
+            if len(merged) > c.max_points:
+                merged = merged[np.linspace(0, len(merged) - 1, c.max_points).astype(np.int64)]
+            best.points = merged
+            best.confidence = max(best.confidence, src.confidence)
+            best.label_counts.update(src.label_counts)
+            best.n_detections += m
             ids.append(best.id)
         return ids
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from ranger.envs.base import Frame
 from ranger.envs.sim.categories import ALL_CATEGORIES, STRUCTURE_CATEGORIES, RoomType
-from ranger.envs.sim.env import SimPrivileged
+from ranger.envs.sim.env import SimView
 from ranger.geometry.base import PointMap
 from ranger.perception.base import Detection, Perception, normalize
 from ranger.perception.text_encoder import MiniLMTextEncoder
@@ -90,7 +90,7 @@ class SimDetectorNoise:
 class _Semantics:
     """The current view's instance image (checked against the frame being processed)."""
 
-    def __init__(self, privileged: SimPrivileged) -> None:
+    def __init__(self, privileged: SimView) -> None:
         self.priv = privileged
         scene = privileged.world.scene
         self.instance_category = np.array(
@@ -112,7 +112,7 @@ class SimSemanticDetector:
 
     def __init__(
         self,
-        privileged: SimPrivileged,
+        privileged: SimView,
         text: MiniLMTextEncoder,
         noise: SimDetectorNoise | None = None,
         seed: int = 0,
@@ -212,7 +212,7 @@ class SimSemanticDetector:
 class SimMaskSegmenter:
     """Masks inside boxes from the instance image: the box's dominant object."""
 
-    def __init__(self, privileged: SimPrivileged) -> None:
+    def __init__(self, privileged: SimView) -> None:
         self._sem = _Semantics(privileged)
 
     def segment(
@@ -254,7 +254,7 @@ class SimEmbedder:
     """
 
     def __init__(
-        self, privileged: SimPrivileged, text: MiniLMTextEncoder, room_context_weight: float = 0.3
+        self, privileged: SimView, text: MiniLMTextEncoder, room_context_weight: float = 0.3
     ) -> None:
         self._sem = _Semantics(privileged)
         self._text = text
@@ -320,9 +320,7 @@ class SimPerceptionConfig:
 
     noise: SimDetectorNoise = field(default_factory=SimDetectorNoise)
 
-    def setup(
-        self, privileged: SimPrivileged, text: MiniLMTextEncoder, seed: int = 0
-    ) -> Perception:
+    def setup(self, privileged: SimView, text: MiniLMTextEncoder, seed: int = 0) -> Perception:
         """Detector, segmenter and embedder bound to one simulator."""
         return Perception(
             SimSemanticDetector(privileged, text, self.noise, seed=seed),

@@ -260,13 +260,13 @@ class HierarchicalPlanner:
                 best, best_d = t, d
         return best
 
-    def _frontier(self, ctx: PlanContext) -> Target | None:
+    def _frontier(self, ctx: PlanContext, use_prior: bool = True) -> Target | None:
         c = self.config
         scored: list[tuple[float, Frontier, str]] = []
         vals = ctx.values
         finite = vals[np.isfinite(vals)]
         prior = float(np.median(finite)) if finite.size else 0.0
-        for f in ctx.grids.frontiers():
+        for f in ctx.grids.frontiers(use_prior):
             key = f"frontier:{f.target_cell[0] // 10}:{f.target_cell[1] // 10}"
             if key in self.blacklist or any(
                 math.dist(f.target_xy, b) < c.ban_radius_m for b in self._banned_xy
@@ -288,6 +288,10 @@ class HierarchicalPlanner:
             else:
                 score = frontier_value(vals, f.target_cell, prior) - c.distance_weight * d
             scored.append((score, f, key))
+        if not scored and use_prior and ctx.grids.has_prior:
+            # nothing new beyond what a video showed: look again where only the video looked
+            # (the target may have been missed there, or moved)
+            return self._frontier(ctx, use_prior=False)
         if not scored:
             return None
         scored.sort(key=lambda s: -s[0])

@@ -74,12 +74,13 @@ def render_nav_map(
     objects: Sequence[MappedObject] = (),
     goal_xy: tuple[float, float] | None = None,
 ) -> np.ndarray:
-    """RGB: unexplored grey, explored free white, obstacles black, frontiers green,
+    """RGB: unexplored grey, seen only by a video light blue-grey, explored free white, obstacles black, frontiers green,
     trajectory blue, objects magenta boxes, goal red cross; +y up, <= 512 px a side."""
     win = crop_window(grids)
     h = win[0].stop - win[0].start
     w = win[1].stop - win[1].start
     img = np.full((h, w, 3), 170, np.uint8)
+    img[grids.prior_seen[win]] = (215, 215, 232)
     img[grids.free[win]] = (255, 255, 255)
     img[grids.obstacle[win]] = (30, 30, 30)
     for f in grids.frontiers():

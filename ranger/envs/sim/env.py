@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Protocol
 
 import numpy as np
 import open3d as o3d
@@ -68,6 +69,19 @@ class SimWorld:
     def geodesic_to_goal(self, category: str, x_m: float, y_m: float) -> float:
         g = self.goal(category)
         return self.navgrid.field_at(g.distance_field, x_m, y_m)
+
+
+class SimView(Protocol):
+    """What the simulator's semantic sensor reads: the world and the ground-truth images of
+    the frame being processed (a running SimEnv's, or a tour video's being played back)."""
+
+    @property
+    def world(self) -> SimWorld: ...
+
+    @property
+    def frame_index(self) -> int: ...
+
+    def render(self) -> RenderOutput: ...
 
 
 class SimPrivileged:

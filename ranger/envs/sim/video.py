@@ -11,7 +11,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,8 +19,10 @@ import cv2
 import numpy as np
 
 from ranger.camera import T_world_cam_from_agent
+from ranger.envs.base import Frame
 from ranger.envs.sim.env import SimWorld
 from ranger.envs.sim.navgrid import NavGrid
+from ranger.envs.sim.renderer import RenderOutput
 from ranger.planning.fmm import descend
 
 VIDEO_POSES_FORMAT = "ranger-video-poses"
@@ -38,6 +40,7 @@ class TourConfig:
     max_duration_s: float = 90.0
     camera_height_m: float | None = None  # None: the agent's camera height
     pitch_deg: float = -8.0
+    pitch_bob_deg: float = 2.0
     seed: int = 0
 
 
@@ -119,7 +122,7 @@ def plan_tour(world: SimWorld, config: TourConfig = TourConfig()) -> list[TourPo
 
     def emit() -> None:
         t = len(poses) * dt
-        pitch = math.radians(config.pitch_deg + 2.0 * math.sin(1.3 * t))
+        pitch = math.radians(config.pitch_deg + config.pitch_bob_deg * math.sin(1.3 * t))
         poses.append(TourPose(t, x, y, yaw, pitch, height + 0.01 * math.sin(4.0 * t)))
 
     def turn_to(target: float) -> None:
@@ -240,3 +243,71 @@ def write_tour_video(
         writer.release()
         Path(tmp).unlink(missing_ok=True)
         tmp_json.unlink(missing_ok=True)
+
+
+def load_tour_poses(path: Path | str) -> tuple[str, list[np.ndarray]]:
+    """The scene name and per-frame T_world_cam of a tour's ``.poses.json``."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text())
+        if doc.get("format") != VIDEO_POSES_FORMAT:
+            raise ValueError(f"not a {VIDEO_POSES_FORMAT} file")
+        poses = [
+            np.asarray(f["T_world_cam"], dtype=np.float64).reshape(4, 4) for f in doc["frames"]
+        ]
+        return str(doc["scene"]), poses
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{p}: cannot read tour poses: {err}") from None
+
+
+def poses_path(video: Path | str) -> Path:
+    """Where write_tour_video puts a video's poses: ``<name>.poses.json`` beside it."""
+    return Path(video).with_suffix(".poses.json")
+
+
+class TourPlayback:
+    """A tour video's ground truth, frame by frame, for the simulator's stand-ins: the
+    semantic sensor (SimView) and, for the privileged baseline, depth and pose
+    (DepthPoseSource). Iterate follow(frames) to keep it on the frame being processed.
+    PRIVILEGED: evaluation and the simulator's perception only; the RGB-only geometry
+    never reads it."""
+
+    def __init__(self, world: SimWorld, poses: list[np.ndarray]) -> None:
+        self._world = world
+        self._poses = poses
+        self._index = -1
+        self._cache: tuple[int, RenderOutput] | None = None
+
+    @classmethod
+    def for_video(cls, world: SimWorld, video: Path | str) -> TourPlayback:
+        scene, poses = load_tour_poses(poses_path(video))
+        if scene != world.scene.name:
+            raise ValueError(f"{video}: a tour of scene {scene!r}, not of {world.scene.name!r}")
+        return cls(world, poses)
+
+    @property
+    def world(self) -> SimWorld:
+        return self._world
+
+    @property
+    def frame_index(self) -> int:
+        return self._index
+
+    def follow(self, frames: Iterable[Frame]) -> Iterator[Frame]:
+        for f in frames:
+            if not 0 <= f.index < len(self._poses):
+                raise ValueError(
+                    f"video frame {f.index} has no pose (the tour has {len(self._poses)})"
+                )
+            self._index = f.index
+            yield f
+
+    def render(self) -> RenderOutput:
+        if self._cache is None or self._cache[0] != self._index:
+            self._cache = (self._index, self._world.renderer.render(self._poses[self._index]))
+        return self._cache[1]
+
+    def depth_and_pose(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        if frame.index != self._index:
+            raise ValueError(f"asked about frame {frame.index}, the playback is at {self._index}")
+        return self.render().depth_m, self._poses[self._index]

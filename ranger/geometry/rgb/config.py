@@ -57,6 +57,9 @@ class MonocularSlamConfig:
         min/max_source_baseline_m, max_source_angle_rad: which views can give depth.
         depth_sources: views swept against per frame.
         max_depth_m: farther points get no confidence.
+        video_sigma / video_radius_px: frames without a command (a video) are predicted at
+            constant velocity with this prior (forward m, left m, yaw rad) and matched
+            within this radius (tracking pixels).
     """
 
     tracking_width_px: int = 320
@@ -88,6 +91,8 @@ class MonocularSlamConfig:
     loop_min_gap: int = 8
     loop_radius_m: float = 3.0
     retrieval_candidates: int = 3
+    video_sigma: tuple[float, float, float] = (0.12, 0.06, math.radians(8.0))
+    video_radius_px: float = 50.0
     features: FeatureConfig = field(default_factory=FeatureConfig)
     solver: PoseSolverConfig = field(default_factory=PoseSolverConfig)
     sweep: PlaneSweepConfig = field(default_factory=PlaneSweepConfig)

@@ -67,9 +67,11 @@ class MonocularSlam:
         intrinsics: CameraIntrinsics,
         camera_height_m: float,
         config: MonocularSlamConfig | None = None,
+        initial_pitch_rad: float = 0.0,
     ) -> None:
         cfg = config or MonocularSlamConfig()
         self.config = cfg
+        self._initial_pitch = initial_pitch_rad
         self._intr = intrinsics
         self._h = camera_height_m
         tw = min(cfg.tracking_width_px, intrinsics.width)
@@ -90,8 +92,16 @@ class MonocularSlam:
         self.reset()
 
     # -- state ------------------------------------------------------------------------------
+    def for_video(
+        self, intrinsics: CameraIntrinsics, camera_height_m: float, pitch_rad: float
+    ) -> MonocularSlam:
+        """A fresh SLAM of the same configuration for another camera (a video's), level at
+        pitch_rad and moving on the floor at camera_height_m."""
+        return MonocularSlam(intrinsics, camera_height_m, self.config, pitch_rad)
+
     def reset(self) -> None:
-        self._pose = PlanarPose()
+        self._pose = PlanarPose(pitch_rad=self._initial_pitch)
+        self._velocity = (0.0, 0.0, 0.0)
         self._frames = 0
         self._keyframes: dict[int, Keyframe] = {}
         self._active: Keyframe | None = None
@@ -143,7 +153,13 @@ class MonocularSlam:
         self._frames += 1
         self._steps_since_kf += 1
         prev = self._pose
-        pred, sigma = cfg.motion.predict(prev, None if first else action)
+        video = action is None and not first
+        if video:
+            # no command (a video): constant velocity, with a prior loose enough for the
+            # starts and stops of a walk
+            pred, sigma = prev.moved(*self._velocity), np.asarray(cfg.video_sigma)
+        else:
+            pred, sigma = cfg.motion.predict(prev, None if first else action)
         tracking_ok = True
         fit: PoseFit | None = None
         static = (
@@ -159,7 +175,7 @@ class MonocularSlam:
             # the only evidence there is; tracking would be lost and the prior walk on)
             pose = PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad)
         else:
-            fit = self._track_active(feats, pred, sigma, prev, action)
+            fit = self._track_active(feats, pred, sigma, prev, action, video)
             if fit is None:
                 fit = self._relocalise(feats, pred, g_depth)
                 if fit is not None:
@@ -175,6 +191,8 @@ class MonocularSlam:
             self._lost_run += 1
             self._lost += 1
         self._pose = pose
+        if tracking_ok:
+            self._velocity = prev.delta_to(pose)  # (lost: coast on the last good velocity)
         self._last_gray = g_depth
         view = View(frame.index, pose, g_depth, feats)
         T_world_cam = pose.T_world_cam(self._h)
@@ -275,19 +293,22 @@ class MonocularSlam:
         sigma: np.ndarray,
         prev: PlanarPose,
         action: Action | None,
+        video: bool = False,
     ) -> PoseFit | None:
         kf = self._active
         cfg = self.config
         if kf is None or len(feats) < cfg.min_inliers:
             return None
         radius = cfg.guided_radius_px if self._lost_run == 0 else cfg.lost_radius_px
+        if video:
+            radius = max(radius, cfg.video_radius_px)
         i, j = match_guided(
             kf.features, self._project_keyframe(kf, pred), feats, radius, cfg.features.max_hamming
         )
         if len(i) < cfg.min_inliers:
             return None
         starts = [pred]
-        if action == Action.MOVE_FORWARD:
+        if action == Action.MOVE_FORWARD or video:
             starts.append(PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad))
         if self._lost_run > 0:
             sigma = sigma + np.array([0.1, 0.1, 0.1]) * self._lost_run
@@ -354,9 +375,16 @@ class MonocularSlam:
         if len(i) < max(cfg.min_inliers, cfg.loop_match_frac * len(kf.features)):
             return None
         wide = np.array([0.75, 0.75, 0.6])
-        starts = [guess] + [
-            PlanarPose(guess.x_m, guess.y_m, guess.yaw_rad + a, guess.pitch_rad)
-            for a in (-0.5, 0.5)
+        # around the guess, and around the keyframe itself: after a loss (or a video's
+        # coasting prediction) the guess may be far off, the retrieved view is near by
+        # construction
+        at_kf = PlanarPose(
+            kf.view.pose.x_m, kf.view.pose.y_m, kf.view.pose.yaw_rad, guess.pitch_rad
+        )
+        starts = [
+            PlanarPose(p.x_m, p.y_m, p.yaw_rad + a, guess.pitch_rad)
+            for p in (guess, at_kf)
+            for a in (0.0, -0.5, 0.5)
         ]
         fit = fit_planar_pose(
             self._matches(kf, i, feats, j),

@@ -1,0 +1,153 @@
+"""Attaching prior maps (contextual videos) to the live map.
+
+A prior attaches when two independent verified placements agree on the same frame
+transform T_live_prior: either two live frames located in the prior's place index (the robot
+recognises where it is), or two of the prior's keyframes located in the live index (a new
+video of a place already mapped). One placement is never enough: two agreeing ones make an
+accidental match between similar-looking places very unlikely. Until then the prior stays
+pending and every tracked live frame is offered to it; a video of another place simply never
+attaches.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ranger.context.place import PlaceIndex, frame_transform, planar_of
+from ranger.context.prior import PriorMap, transforms_agree
+
+
+@dataclass(frozen=True)
+class AttachConfig:
+    """agree_m / agree_rad: how close two placements' transforms must be; memory: earlier
+    placements a new one is compared with; entries_tried: prior keyframes located in the
+    live index when a video is added to an existing map; eager_frames / every_frames: each
+    of the first eager_frames live frames is tried, then every every_frames-th (a try costs
+    about as much as tracking a frame)."""
+
+    eager_frames: int = 12
+    every_frames: int = 3
+    agree_m: float = 0.5
+    agree_rad: float = math.radians(10.0)
+    memory: int = 6
+    entries_tried: int = 60
+
+
+@dataclass(frozen=True)
+class AttachReport:
+    """Where a prior stands: attached or not, at which navigator step, the transform found
+    (x m, y m, yaw rad of the video's frame in the live one), the inliers of the placement
+    that completed it, and how many frames or keyframes were tried."""
+
+    source: str
+    attached: bool
+    step: int | None
+    transform: tuple[float, float, float] | None
+    inliers: int
+    tries: int
+
+
+class _Pending:
+    def __init__(self, prior: PriorMap) -> None:
+        self.prior = prior
+        self.candidates: list[np.ndarray] = []
+        self.tries = 0
+        self.frames = 0
+
+    def offer(self, T_live_prior: np.ndarray, memory: int, m: float, rad: float) -> bool:
+        agree = any(transforms_agree(c, T_live_prior, m, rad) for c in self.candidates)
+        self.candidates = [*self.candidates, T_live_prior][-memory:]
+        return agree
+
+
+class PriorAttacher:
+    """Pending priors and the attachment reports of one live map."""
+
+    def __init__(self, config: AttachConfig | None = None) -> None:
+        self.config = config or AttachConfig()
+        self._pending: list[_Pending] = []
+        self._reports: dict[int, AttachReport] = {}
+        self._order: list[PriorMap] = []
+
+    @property
+    def pending(self) -> bool:
+        return bool(self._pending)
+
+    def add(self, prior: PriorMap) -> None:
+        self._pending.append(_Pending(prior))
+        self._order.append(prior)
+        self._reports[id(prior)] = AttachReport(prior.source, False, None, None, 0, 0)
+
+    def report(self, prior: PriorMap) -> AttachReport:
+        r = self._reports[id(prior)]
+        for p in self._pending:
+            if p.prior is prior:
+                return AttachReport(r.source, False, None, None, 0, p.tries)
+        return r
+
+    def reports(self) -> tuple[AttachReport, ...]:
+        """One report per prior, in the order they were added."""
+        return tuple(self.report(p) for p in self._order)
+
+    def _done(
+        self, p: _Pending, T: np.ndarray, step: int, inliers: int
+    ) -> tuple[PriorMap, np.ndarray]:
+        self._pending.remove(p)
+        self._reports[id(p.prior)] = AttachReport(
+            p.prior.source, True, step, planar_of(T), inliers, p.tries
+        )
+        return p.prior, T
+
+    def offer_frame(
+        self,
+        rgb: np.ndarray,
+        T_live_cam: np.ndarray,
+        camera_height_m: float,
+        pitch_rad: float,
+        step: int,
+    ) -> list[tuple[PriorMap, np.ndarray]]:
+        """Locate a live frame in each pending prior; the priors that now attach, each with
+        T_live_prior."""
+        c = self.config
+        out = []
+        for p in list(self._pending):
+            p.frames += 1
+            if p.frames > c.eager_frames and p.frames % max(1, c.every_frames):
+                continue
+            p.tries += 1
+            if rgb.shape[:2] != (p.prior.index.intrinsics.height, p.prior.index.intrinsics.width):
+                continue  # a video at another resolution: only keyframe-to-keyframe applies
+            pl = p.prior.index.locate(rgb, camera_height_m, pitch_rad)
+            if pl is None:
+                continue
+            T = frame_transform(T_live_cam, pl.T_index_cam)
+            if p.offer(T, c.memory, c.agree_m, c.agree_rad):
+                out.append(self._done(p, T, step, pl.inliers))
+        return out
+
+    def offer_index(self, live: PlaceIndex, step: int) -> list[tuple[PriorMap, np.ndarray]]:
+        """Locate each pending prior's keyframes in the live index; the priors that attach."""
+        c = self.config
+        out: list[tuple[PriorMap, np.ndarray]] = []
+        if not len(live):
+            return out
+        for p in list(self._pending):
+            entries = p.prior.index.entries
+            if not entries:
+                continue
+            n = min(len(entries), c.entries_tried)
+            for k in np.unique(np.linspace(0, len(entries) - 1, n).astype(int)):
+                e = entries[int(k)]
+                p.tries += 1
+                pitch = math.asin(float(np.clip(e.T_world_cam[2, 2], -1.0, 1.0)))
+                pl = live.locate_entry(e, pitch)
+                if pl is None:
+                    continue
+                T = frame_transform(pl.T_index_cam, e.T_world_cam)
+                if p.offer(T, c.memory, c.agree_m, c.agree_rad):
+                    out.append(self._done(p, T, step, pl.inliers))
+                    break
+        return out

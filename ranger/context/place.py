@@ -1,0 +1,287 @@
+"""A place index: keyframes with ORB features and metric 3D points, for relocalisation.
+
+A frame is located in the index by image retrieval (a tiny blurred image, as in PTAM)
+followed by geometric verification: ORB matches against the retrieved keyframe's 3D points,
+a RANSAC PnP pose (no initial guess needed), accepted only when enough matches are inliers
+(> attach_inlier_ratio), the camera it implies stands at the expected height, level as
+expected (a wrong match gives a camera in the floor or tilted), and a planar refinement
+agrees. Works with any geometry: the points come from whatever point map the keyframe had.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from ranger.camera import CameraIntrinsics
+from ranger.geometry.base import PointMap
+from ranger.geometry.rgb.features import FeatureConfig, Features, OrbExtractor, match_global
+from ranger.geometry.rgb.keyframes import global_descriptor
+from ranger.geometry.rgb.planar import PlanarPose, wrap
+from ranger.geometry.rgb.pose import MatchSet, PoseSolverConfig, fit_planar_pose
+
+
+@dataclass(frozen=True)
+class PlaceIndexConfig:
+    """tracking_width_px: feature resolution; candidates: keyframes verified per query;
+    vote_features: features per keyframe (and twice as many of the query's) that vote in
+    retrieval;
+    min_inliers / attach_inlier_ratio: verification thresholds; reprojection_px: PnP
+    inlier threshold (tracking pixels); height_tolerance (a fraction: the map's scale may be
+    off by as much) / tilt_tolerance_rad: how far the PnP camera may be from the expected
+    height and pitch, and from zero roll;
+    min_confidence: point-map confidence a keyframe point needs to be indexed (below the
+    maps' threshold: RANSAC and the checks reject wrong depths, and more points attach
+    more often)."""
+
+    tracking_width_px: int = 640
+    candidates: int = 4
+    vote_features: int = 250
+    min_inliers: int = 15
+    attach_inlier_ratio: float = 0.3
+    reprojection_px: float = 5.0
+    height_tolerance: float = 0.35
+    tilt_tolerance_rad: float = math.radians(8.0)
+    min_confidence: float = 1.5
+    features: FeatureConfig = field(default_factory=lambda: FeatureConfig(max_features=1200))
+    solver: PoseSolverConfig = field(default_factory=PoseSolverConfig)
+
+
+@dataclass(frozen=True, eq=False)
+class PlaceEntry:
+    """One indexed keyframe: retrieval descriptor, features (tracking pixels) and their world
+    points (meters, NaN where the depth was not trusted), camera pose and height."""
+
+    descriptor: np.ndarray
+    features: Features
+    points_world: np.ndarray
+    T_world_cam: np.ndarray
+    camera_height_m: float
+
+    def moved(self, T_new_old: np.ndarray) -> PlaceEntry:
+        """The same keyframe with its pose and points in another frame (T_new_old)."""
+        p = self.points_world @ T_new_old[:3, :3].T + T_new_old[:3, 3]
+        return PlaceEntry(
+            self.descriptor, self.features, p, T_new_old @ self.T_world_cam, self.camera_height_m
+        )
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a frame is in the index: T_index_cam (4x4, meters), the planar pose, the
+    number of verified inliers and the matched entry's position in the index."""
+
+    T_index_cam: np.ndarray
+    pose: PlanarPose
+    inliers: int
+    entry: int
+
+
+def planar_transform(x_m: float, y_m: float, yaw_rad: float) -> np.ndarray:
+    """4x4 rotation about world z by yaw_rad, then translation (x_m, y_m, 0)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:2, 3] = (x_m, y_m)
+    return T
+
+
+def planar_of(T: np.ndarray) -> tuple[float, float, float]:
+    """(x_m, y_m, yaw_rad) of the planar part of a 4x4 frame-to-frame transform."""
+    return float(T[0, 3]), float(T[1, 3]), math.atan2(float(T[1, 0]), float(T[0, 0]))
+
+
+def frame_transform(T_a_cam: np.ndarray, T_b_cam: np.ndarray) -> np.ndarray:
+    """T_a_b, planar (rotation about z, translation in x and y), from one camera's pose in
+    two frames: both frames have z up and the floor at z = 0."""
+    T = T_a_cam @ np.linalg.inv(T_b_cam)
+    return planar_transform(*planar_of(T))
+
+
+class PlaceIndex:
+    """Keyframes of one map frame, searchable by image (see the module docstring)."""
+
+    def __init__(
+        self, intrinsics: CameraIntrinsics, config: PlaceIndexConfig | None = None
+    ) -> None:
+        self.config = config or PlaceIndexConfig()
+        self._intr = intrinsics
+        tw = min(self.config.tracking_width_px, intrinsics.width)
+        self._size = (tw, round(intrinsics.height * tw / intrinsics.width))
+        self._K = intrinsics.scaled(*self._size).K
+        self._orb = OrbExtractor(self.config.features)
+        self.entries: list[PlaceEntry] = []
+        #: why verifications failed, by reason (diagnostics)
+        self.rejections: Counter[str] = Counter()
+        self._bank: tuple[int, np.ndarray, np.ndarray] | None = None
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        return self._intr
+
+    def _gray(self, rgb: np.ndarray) -> np.ndarray:
+        if (rgb.shape[1], rgb.shape[0]) != (self._intr.width, self._intr.height):
+            raise ValueError(
+                f"image is {rgb.shape[1]}x{rgb.shape[0]}, the index's camera is {self._intr.width}x{self._intr.height}"
+            )
+        g = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        return cv2.resize(g, self._size, interpolation=cv2.INTER_AREA)
+
+    def entry(
+        self, rgb: np.ndarray, T_world_cam: np.ndarray, point_map: PointMap, camera_height_m: float
+    ) -> PlaceEntry:
+        """An entry from a frame, its pose and its point map (points of min_confidence)."""
+        g = self._gray(rgb)
+        feats = self._orb(g)
+        h, w = point_map.confidence.shape
+        scale = self._intr.width / self._size[0]
+        cols = np.clip((feats.uv[:, 0] * scale / point_map.stride).astype(int), 0, w - 1)
+        rows = np.clip((feats.uv[:, 1] * scale / point_map.stride).astype(int), 0, h - 1)
+        pc = point_map.points_cam[rows, cols].astype(np.float64)
+        ok = (point_map.confidence[rows, cols] >= self.config.min_confidence) & (pc[:, 2] > 0.1)
+        pw = pc @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+        pw[~ok] = np.nan
+        return PlaceEntry(global_descriptor(g), feats, pw, T_world_cam.copy(), camera_height_m)
+
+    def add(self, entry: PlaceEntry) -> None:
+        self.entries.append(entry)
+
+    def locate(self, rgb: np.ndarray, camera_height_m: float, pitch_rad: float) -> Placement | None:
+        """The verified pose of an image in this index's frame, or None."""
+        return self.locate_features(self._gray(rgb), camera_height_m, pitch_rad)
+
+    def locate_entry(self, entry: PlaceEntry, pitch_rad: float) -> Placement | None:
+        """Where another index's keyframe is in this one."""
+        return self._verify_all(entry.descriptor, entry.features, entry.camera_height_m, pitch_rad)
+
+    def locate_features(
+        self, gray: np.ndarray, camera_height_m: float, pitch_rad: float
+    ) -> Placement | None:
+        return self._verify_all(
+            global_descriptor(gray), self._orb(gray), camera_height_m, pitch_rad
+        )
+
+    def _verify_all(
+        self, desc: np.ndarray, feats: Features, camera_height_m: float, pitch_rad: float
+    ) -> Placement | None:
+        c = self.config
+        if not self.entries or len(feats) < c.min_inliers:
+            return None
+        for k in self._retrieve(desc, feats):
+            p = self._verify(int(k), feats, camera_height_m, pitch_rad)
+            if p is not None:
+                return p
+        return None
+
+    def _vote_bank(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked 0/1 bits (float32) of the indexed features that have a 3D point (at most
+        vote_features per entry), and the entry each row belongs to; rebuilt when entries
+        were added."""
+        if self._bank is None or self._bank[0] != len(self.entries):
+            rows, owner = [], []
+            n = self.config.vote_features
+            for k, e in enumerate(self.entries):
+                d = e.features.desc[np.isfinite(e.points_world[:, 0])][:n]
+                rows.append(np.unpackbits(d, axis=1).astype(np.float32))
+                owner.append(np.full(len(d), k))
+            bits = np.vstack(rows) if rows else np.zeros((0, 256), np.float32)
+            self._bank = (
+                len(self.entries),
+                bits,
+                np.concatenate(owner) if owner else np.zeros(0, int),
+            )
+        return self._bank[1], self._bank[2]
+
+    def _retrieve(self, desc: np.ndarray, feats: Features) -> list[int]:
+        """Entries to verify, best first: votes of the query's features for the entry that
+        holds their nearest indexed descriptor (within max_hamming), ties broken by the
+        tiny-image similarity. A tiny image alone ranks the right keyframe poorly once the
+        viewpoint moved by a meter; descriptor votes do not care where features are."""
+        c = self.config
+        bits, owner = self._vote_bank()
+        tiny = np.array([float(e.descriptor @ desc) for e in self.entries])
+        if len(bits) == 0:
+            return [int(k) for k in np.argsort(-tiny)[: c.candidates]]
+        q = np.unpackbits(feats.desc[: c.vote_features * 2], axis=1).astype(np.float32)
+        d = q.sum(1)[:, None] + bits.sum(1)[None, :] - 2.0 * (q @ bits.T)
+        j = d.argmin(axis=1)
+        good = d[np.arange(len(q)), j] <= c.features.max_hamming * 0.75
+        votes = np.bincount(owner[j[good]], minlength=len(self.entries)).astype(np.float64)
+        order = np.lexsort((-tiny, -votes))
+        return [int(k) for k in order[: c.candidates] if votes[k] > 0]
+
+    def _verify(
+        self, k: int, feats: Features, camera_height_m: float, pitch_rad: float
+    ) -> Placement | None:
+        c = self.config
+        e = self.entries[k]
+        i, j = match_global(e.features, feats, c.features.max_hamming, c.features.ratio)
+        known = np.isfinite(e.points_world[i, 0])
+        i, j = i[known], j[known]
+        if len(i) < c.min_inliers:
+            self.rejections["few matches with depth"] += 1
+            return None
+        obj = e.points_world[i].astype(np.float64)
+        img = feats.uv[j].astype(np.float64)
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            obj,
+            img,
+            self._K,
+            None,
+            iterationsCount=200,
+            reprojectionError=c.reprojection_px,
+            confidence=0.995,
+            flags=cv2.SOLVEPNP_EPNP,
+        )
+        if not ok or inl is None or len(inl) < max(c.min_inliers, c.attach_inlier_ratio * len(i)):
+            self.rejections["few PnP inliers"] += 1
+            return None
+        R_cam_world, _ = cv2.Rodrigues(rvec)
+        T_world_cam = np.eye(4)
+        T_world_cam[:3, :3] = R_cam_world.T
+        T_world_cam[:3, 3] = (-R_cam_world.T @ tvec).ravel()
+        forward, right = T_world_cam[:3, 2], T_world_cam[:3, 0]
+        if (
+            abs(T_world_cam[2, 3] - camera_height_m) > c.height_tolerance * camera_height_m
+            or abs(math.asin(float(np.clip(forward[2], -1, 1))) - pitch_rad) > c.tilt_tolerance_rad
+            or abs(float(right[2])) > math.sin(c.tilt_tolerance_rad)
+        ):
+            self.rejections["implausible camera"] += 1
+            return None  # a camera in the floor, or tilted: the matches agree by accident
+        guess = PlanarPose(
+            float(T_world_cam[0, 3]),
+            float(T_world_cam[1, 3]),
+            math.atan2(float(forward[1]), float(forward[0])),
+            pitch_rad,
+        )
+        sel = inl.ravel()
+        uv_kf = e.features.uv[i[sel]].astype(np.float64)
+        T_kf = e.T_world_cam
+        pc = (obj[sel] - T_kf[:3, 3]) @ T_kf[:3, :3]
+        matches = MatchSet(T_kf, uv_kf, pc[:, 2], img[sel], self._K, np.zeros(len(sel), dtype=bool))
+        fit = fit_planar_pose(
+            matches,
+            camera_height_m,
+            pitch_rad,
+            guess,
+            np.array([0.3, 0.3, 0.2]),
+            [guess],
+            c.solver,
+        )
+        if fit.inlier_count < max(c.min_inliers, 0.7 * len(sel)):
+            self.rejections["planar refinement disagrees"] += 1
+            return None
+        p = fit.pose
+        if math.hypot(p.x_m - guess.x_m, p.y_m - guess.y_m) > 0.3 or abs(
+            wrap(p.yaw_rad - guess.yaw_rad)
+        ) > math.radians(8):
+            self.rejections["planar refinement moved"] += 1
+            return None
+        return Placement(p.T_world_cam(camera_height_m), p, fit.inlier_count, k)

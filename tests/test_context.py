@@ -1,0 +1,393 @@
+"""Contextual video: reading and sub-sampling, the place index, merging priors, attaching,
+the effect on find, bad input (memory unchanged), and the RGB geometry without actions."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from ranger.camera import T_world_cam_from_agent
+from ranger.context.access import VideoAccess
+from ranger.context.place import PlaceIndex, frame_transform, planar_of, planar_transform
+from ranger.context.preview import build_prior
+from ranger.context.prior import PriorMap, absorb_grids
+from ranger.context.video import VideoConfig, VideoError, open_video
+from ranger.envs.sim.agent import AgentState
+from ranger.envs.sim.config import CameraConfig, SceneConfig, SimConfig
+from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.envs.sim.generator import generate_scene
+from ranger.envs.sim.video import TourConfig, plan_tour, write_tour_video
+from ranger.geometry.base import PointMap
+from ranger.geometry.rgb.slam import MonocularSlam
+from ranger.mapping.grids import GridConfig, OccupancyGrids
+from ranger.mapping.object_map import MappedObject, ObjectMap
+from ranger.navigator import Navigator, StopReason
+from ranger.perception.text_encoder import MiniLMTextEncoder
+from ranger.presets import SimVideoAdapter, build_sim_navigator, get_preset
+from ranger.session import RobotSession, SessionError
+
+TOUR = TourConfig(pitch_deg=0.0, pitch_bob_deg=0.5, min_duration_s=15.0, max_duration_s=40.0)
+
+
+@pytest.fixture(scope="module")
+def text() -> MiniLMTextEncoder:
+    return MiniLMTextEncoder()
+
+
+@pytest.fixture(scope="module")
+def world(small_scene) -> SimWorld:  # type: ignore[no-untyped-def]
+    return SimWorld(small_scene, SimConfig(camera=CameraConfig(320, 240)))
+
+
+@pytest.fixture(scope="module")
+def tour(world: SimWorld, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:  # type: ignore[type-arg]
+    poses = plan_tour(world, TOUR)
+    path = tmp_path_factory.mktemp("videos") / "tour.mp4"
+    write_tour_video(world, poses, path, TOUR.fps)
+    return path, poses
+
+
+def _near_end(world: SimWorld, pose, turn_rad: float = 0.6) -> AgentState:  # type: ignore[no-untyped-def]
+    """A start 0.5-1 m from the tour's end, turned away from its last heading."""
+    grid = world.navgrid
+    rows, cols = np.nonzero(grid.navigable)
+    xs, ys = grid.to_world(rows, cols)
+    d = np.hypot(xs - pose.x_m, ys - pose.y_m)
+    k = int(np.flatnonzero((d > 0.5) & (d < 1.0))[0])
+    return AgentState(float(xs[k]), float(ys[k]), pose.yaw_rad + turn_rad)
+
+
+def _navigator(
+    world: SimWorld, text: MiniLMTextEncoder, start: AgentState, preset: str = "privileged"
+) -> Navigator:
+    env = SimEnv(world, seed=0)
+    env.reset(start)
+    return build_sim_navigator(get_preset(preset), env, text)
+
+
+def _prior(
+    world: SimWorld,
+    text: MiniLMTextEncoder,
+    video: Path,
+    nav: Navigator,
+    preset: str = "privileged",
+) -> PriorMap:
+    stream = open_video(video)
+    inputs = SimVideoAdapter(get_preset(preset), world, text).inputs(stream)
+    return build_prior(nav, stream, inputs.frames, inputs.geometry, inputs.perception)
+
+
+@pytest.fixture(scope="module")
+def prior(world: SimWorld, text: MiniLMTextEncoder, tour: tuple[Path, list]) -> PriorMap:  # type: ignore[type-arg]
+    path, poses = tour
+    return _prior(world, text, path, _navigator(world, text, _near_end(world, poses[-1])))
+
+
+# -- reading -------------------------------------------------------------------------------
+def _write(path: Path, frames: list[np.ndarray], fps: float = 10.0) -> None:
+    fourcc = cv2.VideoWriter.fourcc(*("MJPG" if path.suffix == ".avi" else "mp4v"))
+    w = cv2.VideoWriter(str(path), fourcc, fps, (frames[0].shape[1], frames[0].shape[0]))
+    for f in frames:
+        w.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    w.release()
+
+
+def _texture(seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    big = cv2.resize(
+        rng.integers(0, 255, (60, 120, 3), dtype=np.uint8),
+        (960, 480),
+        interpolation=cv2.INTER_LINEAR,
+    )
+    return cv2.GaussianBlur(big, (5, 5), 1.0)
+
+
+def test_frames_are_kept_by_motion_not_by_stride(tmp_path: Path) -> None:
+    tex = _texture()
+    still = [tex[:, :320].copy() for _ in range(20)]  # 2 s of a camera at rest
+    pan = [tex[:, 8 * i : 8 * i + 320].copy() for i in range(40)]  # then a steady pan
+    path = tmp_path / "clip.avi"
+    _write(path, still + pan)
+    s = open_video(path, VideoConfig(max_gap_s=10.0))
+    kept = list(s)
+    assert s.frames_read == 60 and s.fps == pytest.approx(10.0)
+    idx = [f.index for f in kept]
+    assert sum(i < 20 for i in idx) <= 2  # the pause costs (almost) nothing
+    assert sum(i >= 20 for i in idx) >= 10  # the pan keeps frames all along
+    assert idx[-1] == 59  # the end is always kept
+    # a folder of images reads the same way, at the assumed frame rate
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, f in enumerate(still[:3] + pan[:10]):
+        cv2.imwrite(str(folder / f"{i:04d}.png"), cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    s2 = open_video(folder, VideoConfig(image_folder_fps=5.0))
+    assert len(list(s2)) >= 5 and s2.frames_read == 13 and s2.duration_s == pytest.approx(2.6)
+
+
+def test_bad_videos_are_clear_errors(tmp_path: Path) -> None:
+    frames = [_texture(i)[:, :320].copy() for i in range(30)]
+    good = tmp_path / "good.avi"
+    _write(good, frames)
+    with pytest.raises(VideoError, match="no such file"):
+        open_video(tmp_path / "missing.mp4")
+    (tmp_path / "notes.txt").write_text("hello")
+    with pytest.raises(VideoError, match="not a video"):
+        open_video(tmp_path / "notes.txt")
+    (tmp_path / "garbage.mp4").write_bytes(b"\x00not a video at all" * 100)
+    with pytest.raises(VideoError, match="cannot be opened"):
+        open_video(tmp_path / "garbage.mp4")
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 3])
+    with pytest.raises(VideoError, match=r"truncated|cannot be opened"):
+        list(open_video(cut))
+    mp4 = tmp_path / "cut.mp4"
+    _write(tmp_path / "whole.mp4", frames)
+    mp4.write_bytes((tmp_path / "whole.mp4").read_bytes()[:-4000])
+    with pytest.raises(VideoError, match=r"truncated|cannot be opened"):
+        list(open_video(mp4))
+    with pytest.raises(VideoError, match="at most 10 are accepted"):
+        open_video(good, VideoConfig(max_frames=10))
+    with pytest.raises(VideoError, match="at most 2 s"):
+        open_video(good, VideoConfig(max_duration_s=2.0))
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(VideoError, match="no images"):
+        open_video(tmp_path / "empty")
+
+
+def test_only_allowed_folders_are_read(tmp_path: Path) -> None:
+    ok = tmp_path / "videos"
+    ok.mkdir()
+    (ok / "a.mp4").write_bytes(b"x")
+    secret = tmp_path / "secret.mp4"
+    secret.write_bytes(b"x")
+    (ok / "link.mp4").symlink_to(secret)
+    access = VideoAccess((ok,))
+    assert access.resolve("a.mp4") == (ok / "a.mp4").resolve()
+    for bad in (str(secret), "../secret.mp4", str(ok / "link.mp4")):
+        with pytest.raises(VideoError, match="outside the folders"):
+            access.resolve(bad)
+    with pytest.raises(VideoError, match="reads no videos"):
+        VideoAccess().resolve("a.mp4")
+
+
+# -- place index and merging ---------------------------------------------------------------
+def _view(
+    world: SimWorld, x: float, y: float, yaw: float
+) -> tuple[np.ndarray, np.ndarray, PointMap]:
+    T = T_world_cam_from_agent(x, y, yaw, 0.0, world.config.agent.camera_height_m)
+    out = world.renderer.render(T)
+    intr = world.renderer.intrinsics
+    rays = intr.pixel_rays().reshape(intr.height, intr.width, 3)
+    d = np.where(np.isfinite(out.depth_m), out.depth_m, 0.0)
+    pts = rays / rays[..., 2:3] * d[..., None]
+    pm = PointMap(pts.astype(np.float32), np.where(d > 0, 3.0, 0.0).astype(np.float32), 1)
+    return out.rgb, T, pm
+
+
+def test_place_index_locates_a_nearby_view_and_rejects_another_place(
+    world: SimWorld,
+    tour: tuple[Path, list],  # type: ignore[type-arg]
+) -> None:
+    _, poses = tour
+    h = world.config.agent.camera_height_m
+    index = PlaceIndex(world.renderer.intrinsics)
+    # index the tour's keyframe-like views in a frame shifted and turned from the world's
+    T_index_world = planar_transform(1.5, -2.0, 0.7)
+    for p in poses[:: len(poses) // 25]:
+        rgb, T, pm = _view(world, p.x_m, p.y_m, p.yaw_rad)
+        index.add(index.entry(rgb, T_index_world @ T, pm, h))
+    found = 0
+    for p in poses[5 :: len(poses) // 8]:
+        rgb, T, _ = _view(world, p.x_m + 0.2, p.y_m - 0.1, p.yaw_rad + 0.15)
+        pl = index.locate(rgb, h, 0.0)
+        if pl is None:
+            continue
+        found += 1
+        err = np.linalg.inv(T_index_world @ T) @ pl.T_index_cam
+        assert math.hypot(err[0, 3], err[1, 3]) < 0.15
+        assert abs(math.atan2(err[1, 0], err[0, 0])) < math.radians(3)
+        # the frame transform from one placement is the one the index was built with
+        x, y, yaw = planar_of(frame_transform(pl.T_index_cam, T))
+        assert math.hypot(x - 1.5, y + 2.0) < 0.3 and abs(yaw - 0.7) < math.radians(4)
+    assert found >= 4
+    other = SimWorld(generate_scene(SceneConfig(seed=7, num_rooms=4)), world.config)
+    rng = np.random.default_rng(0)
+    rows, cols = np.nonzero(other.navgrid.navigable)
+    for k in rng.choice(len(rows), 10, replace=False):
+        x, y = other.navgrid.to_world(rows[k], cols[k])
+        rgb, _, _ = _view(other, float(x), float(y), float(rng.uniform(-3, 3)))
+        assert index.locate(rgb, h, 0.0) is None
+
+
+def test_merged_grids_and_objects_land_where_the_transform_puts_them() -> None:
+    cfg = GridConfig(size_m=10.0)
+    src = OccupancyGrids(cfg, (0.0, 0.0))
+    dst = OccupancyGrids(cfg, (0.0, 0.0))
+    r, c = src.to_cell(1.0, 0.0)
+    src.obstacle_hits[r, c] = 5
+    src.explored[src.to_cell(0.5, 0.5)] = True
+    T = planar_transform(2.0, 1.0, math.pi / 2)  # src (1, 0) -> dst (2, 2)
+    absorb_grids(dst, src, T)
+    ((row, col),) = np.argwhere(dst.obstacle_hits == 5)
+    assert np.allclose(dst.to_world(row, col), (2.0, 2.0), atol=0.051)
+    ((row, col),) = np.argwhere(dst.prior_seen)
+    assert np.allclose(dst.to_world(row, col), (1.5, 1.5), atol=0.051) and dst.has_prior
+    assert not dst.explored.any()  # the robot's own explored map stays its own
+    assert src.obstacle_hits.sum() == 5 and not src.prior_seen.any()
+
+    feature = np.eye(4, dtype=np.float32)[0]
+    chair = MappedObject(
+        0, np.array([[1.0, 0.0, 0.4], [1.1, 0.0, 0.5]]), feature, 0.9, Counter(chair=3), 3, 2, 1
+    )
+    live = ObjectMap()
+    ids = live.absorb([chair], T, step=7)
+    o = live.get(ids[0])
+    assert o is not None and o.unverified and o.n_in_view == 0 and o.n_detections == 3
+    assert np.allclose(o.points[0, :2], (2.0, 2.0), atol=0.06)
+    assert chair.points[0, 0] == 1.0 and chair.n_in_view == 2  # the source is unchanged
+    live.absorb([chair], T, step=8)  # the same object again fuses, it is not duplicated
+    assert len(live) == 1 and live.get(ids[0]).n_detections == 6  # type: ignore[union-attr]
+
+
+# -- attaching and using the prior -----------------------------------------------------------
+def test_a_video_with_the_target_gives_a_direct_path(
+    world: SimWorld,
+    text: MiniLMTextEncoder,
+    tour: tuple[Path, list],
+    prior: PriorMap,  # type: ignore[type-arg]
+) -> None:
+    _, poses = tour
+    assert prior.frames_used < prior.frames_read and len(prior.keyframes) >= 10
+    labels = prior.objects_per_label()
+    target = next(
+        c for c in ("bed", "toilet", "sofa", "tv monitor", "chair", "plant") if c in labels
+    )
+    start = _near_end(world, poses[-1])
+    plain = _navigator(world, text, start).find(target, 300)
+    nav = _navigator(world, text, start)
+    nav.look()
+    rep = nav.add_prior(prior)
+    res = nav.find(target, 300)
+    att = nav.attachments[0]
+    assert att.attached and att.step is not None and att.step <= 30, att
+    assert math.hypot(att.transform[0], att.transform[1]) < 0.2  # type: ignore[index]
+    assert res.found and res.reason == StopReason.REACHED
+    assert res.steps < plain.steps or res.steps <= 40, (res.steps, plain.steps)
+    assert rep.source == prior.source
+    # the object it stopped at was verified by the robot's own camera
+    assert res.object is not None and not any(
+        o.unverified for o in nav.objects if o.id == res.object.id
+    )
+
+
+def test_a_video_of_another_place_does_not_attach_or_change_the_map(
+    text: MiniLMTextEncoder, prior: PriorMap
+) -> None:
+    other = SimWorld(
+        generate_scene(SceneConfig(seed=7, num_rooms=4)), SimConfig(camera=CameraConfig(320, 240))
+    )
+    rows, cols = np.nonzero(other.navgrid.navigable)
+    x, y = other.navgrid.to_world(rows[len(rows) // 2], cols[len(cols) // 2])
+    start = AgentState(float(x), float(y), 0.3)
+    nav = _navigator(other, text, start)
+    nav.look()
+    rep = nav.add_prior(prior)
+    res = nav.find("bed", 40)
+    assert not rep.attached and not nav.attachments[0].attached
+    assert nav.attachments[0].tries >= 30
+    assert nav.grids is not None and not nav.grids.has_prior
+    assert not any(o.unverified for o in nav.objects)
+    baseline = _navigator(other, text, start)
+    base_res = baseline.find("bed", 40)
+    assert res.steps == base_res.steps and len(nav.memory) == len(baseline.memory)
+
+
+def test_two_videos_of_one_place_accumulate(
+    world: SimWorld,
+    text: MiniLMTextEncoder,
+    tour: tuple[Path, list],
+    prior: PriorMap,
+    tmp_path: Path,  # type: ignore[type-arg]
+) -> None:
+    _, poses = tour
+    second = plan_tour(world, replace(TOUR, seed=5))
+    path = tmp_path / "second.mp4"
+    write_tour_video(world, second, path, TOUR.fps)
+    nav = _navigator(world, text, _near_end(world, poses[-1]))
+    nav.look()
+    nav.find("bed", 20)  # attaches the first video as it looks around
+    nav.add_prior(prior)
+    for _ in range(12):
+        if nav.attachments[0].attached:
+            break
+        nav.find("tv monitor", 1)
+    assert nav.attachments[0].attached
+    kfs = len(nav.memory)
+    rep = nav.add_prior(_prior(world, text, path, nav))
+    # the second video attaches through the first one's keyframes, without moving
+    assert rep.attached and len(nav.memory) > kfs
+
+
+def test_session_preview_errors_leave_memory_unchanged(
+    world: SimWorld,
+    text: MiniLMTextEncoder,
+    tour: tuple[Path, list],
+    tmp_path: Path,  # type: ignore[type-arg]
+) -> None:
+    path, poses = tour
+    nav = _navigator(world, text, _near_end(world, poses[-1]))
+    folder = path.parent
+    session = RobotSession(
+        nav,
+        videos=VideoAccess((folder,)),
+        video_adapter=SimVideoAdapter(get_preset("privileged"), world, text),
+    )
+    nav.look()
+    before = (len(nav.memory), len(nav.objects), nav.steps)
+    cut = folder / "cut.mp4"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    for bad, msg in (
+        (str(tmp_path / "elsewhere.mp4"), "outside the folders"),
+        ("missing.mp4", "no such file"),
+        ("cut.mp4", "truncated|cannot be opened|poses"),
+    ):
+        with pytest.raises(SessionError, match=msg):
+            session.preview_video(bad)
+        assert (len(nav.memory), len(nav.objects), nav.steps) == before
+        assert not nav.attachments
+    rep = session.preview_video(path.name)
+    assert rep.keyframes >= 10 and rep.map_png.startswith(b"\x89PNG")
+    assert rep.frames_read == len(poses) and rep.objects
+    assert rep.attached or "not attached yet" in rep.warnings[0]
+    session.find("bed", 20)
+    assert nav.attachments[0].attached
+
+
+# -- RGB-only geometry without actions -------------------------------------------------------
+def test_rgb_slam_tracks_a_video_without_actions(world: SimWorld, tour: tuple[Path, list]) -> None:  # type: ignore[type-arg]
+    """The tour's first part: a look-around and a walk, tracked at constant velocity with
+    no command; the yaw after a full turn and the path match the truth."""
+    path, poses = tour
+    slam = MonocularSlam(world.renderer.intrinsics, world.config.agent.camera_height_m)
+    est, ref = [], []
+    for f in open_video(path):
+        if f.index > 140:
+            break
+        g = slam.track(f, None)
+        est.append(g.T_world_cam)
+        ref.append(poses[f.index].T_world_cam())
+    T = frame_transform(ref[0], est[0])  # align the start
+    yaw_err = []
+    for e, r in zip(est, ref, strict=True):
+        d = np.linalg.inv(r) @ (T @ e)
+        yaw_err.append(abs(math.atan2(d[0, 2], d[2, 2])))
+    assert np.median(yaw_err) < math.radians(4)
+    assert slam.stats.frames == len(est) and slam.stats.keyframes >= 3
+    # a frame with no action right after the first is tracked (not taken as lost)
+    assert slam.stats.lost_frames < 0.2 * len(est)
