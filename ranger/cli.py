@@ -421,6 +421,15 @@ def eval_cmd(
         typer.Option("--json", help="Write the report (with one record per episode) here."),
     ] = None,
     rerun: RerunOpt = "off",
+    context_video: Annotated[
+        Path | None,
+        typer.Option(
+            "--context-video",
+            help="Contextual-video episode set: starts near the end of each scene's tour "
+            "video (rendered into / read from this folder), each episode run without and "
+            "with the video; episodes-per-scene is the starts per scene.",
+        ),
+    ] = None,
 ) -> None:
     """Run a preset on a seeded ObjectNav episode set and print SR, SPL, SoftSPL, DTG, timings."""
     from tqdm import tqdm
@@ -442,20 +451,42 @@ def eval_cmd(
             height,
             RerunTarget.parse(rerun),
         )
-        bar = tqdm(total=scenes * episodes_per_scene, desc=preset, unit="ep", file=sys.stderr)
+        runs = 2 if context_video is not None else 1
+        bar = tqdm(
+            total=runs * scenes * episodes_per_scene, desc=preset, unit="ep", file=sys.stderr
+        )
 
         def progress(rec: EpisodeRecord, done: int, total: int) -> None:
             bar.update(1)
             bar.set_postfix(sr=f"{rec.success:.0f}", last=rec.category)
 
-        report = run_eval(cfg, progress)
+        if context_video is not None:
+            from ranger.eval.context import ContextEvalConfig, run_context_eval
+
+            reports = list(run_context_eval(ContextEvalConfig(cfg, context_video), progress))
+        else:
+            reports = [run_eval(cfg, progress)]
         bar.close()
     except (ValueError, ModelNotAvailableError) as err:
         raise _fail(str(err)) from None
-    typer.echo(format_table([report]))
+    typer.echo(format_table(reports))
+    report = reports[-1]
+    ctx = report.get("context")
+    if isinstance(ctx, dict):
+        typer.echo(
+            f"videos: {ctx['videos']} ({ctx['video_minutes']:.1f} min), preview "
+            f"{ctx['preview_s_per_video_minute']:.1f} s per minute of video, "
+            f"{ctx['frames_used']} of {ctx['frames_read']} frames used; attached in "
+            f"{100 * ctx['attach_rate']:.0f}% of episodes"
+            + (
+                f" (mean step {ctx['attach_step_mean']:.0f})"
+                if ctx["attach_step_mean"] is not None
+                else ""
+            )
+        )
     typer.echo(f"perception: {report['perception']}; metrics from simulator ground truth")
     if json_out is not None:
-        _write_json(json_out, report)
+        _write_json(json_out, reports[0] if len(reports) == 1 else {"runs": reports})
 
 
 @models_app.command("fetch")

@@ -18,6 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ranger.context.access import VideoAccess, VideoAdapter, VideoInputs
+from ranger.context.attach import AttachReport
+from ranger.context.preview import PreviewCancelled, attach_prior, build_prior
+from ranger.context.video import VideoError, open_video
 from ranger.envs.base import Haltable
 from ranger.navigator import (
     MAX_QUERY_CHARS,
@@ -115,7 +119,8 @@ class ValueMapReport:
 
 @dataclass(frozen=True)
 class StatusReport:
-    """Where the robot is (x_m, y_m, yaw_rad), what it has mapped and what is running."""
+    """Where the robot is (x_m, y_m, yaw_rad), what it has mapped, what is running and the
+    previewed videos (attached or still pending)."""
 
     pose: tuple[float, float, float] | None
     steps_total: int
@@ -125,14 +130,47 @@ class StatusReport:
     running: str | None
     motion_calls: int
     limits: SafetyLimits
+    videos: tuple[AttachReport, ...] = ()
+
+
+@dataclass(frozen=True)
+class VideoPreviewReport:
+    """What preview_video read and mapped, and whether it attached to the robot's map
+    (transform: x m, y m, yaw rad of the video's frame in the map's); map_png: the video's
+    own map (obstacles, explored area, its camera path, objects)."""
+
+    source: str
+    frames_read: int
+    frames_used: int
+    duration_s: float
+    keyframes: int
+    objects: dict[str, int]
+    mapped_area_m2: float
+    seconds: float
+    attached: bool
+    attach_step: int | None
+    transform: tuple[float, float, float] | None
+    warnings: tuple[str, ...]
+    map_png: bytes
 
 
 class RobotSession:
-    """The navigator of one robot shared by concurrent callers."""
+    """The navigator of one robot shared by concurrent callers. videos: which folders
+    preview_video may read (none by default); video_adapter: what a video needs on this
+    robot (the simulator's stand-in perception), None for model perception."""
 
-    def __init__(self, navigator: Navigator, limits: SafetyLimits | None = None) -> None:
+    def __init__(
+        self,
+        navigator: Navigator,
+        limits: SafetyLimits | None = None,
+        videos: VideoAccess | None = None,
+        video_adapter: VideoAdapter | None = None,
+    ) -> None:
         self.navigator = navigator
         self.limits = limits or SafetyLimits()
+        self.videos = videos or VideoAccess()
+        self._video_adapter = video_adapter
+        self._previewing = threading.Lock()
         self._motion = threading.Lock()
         self._running: str | None = None
         self._cancel: threading.Event | None = None
@@ -312,7 +350,9 @@ class RobotSession:
             raise SessionError("nothing is mapped yet; call find_object to explore first")
         r, c = g.to_cell(x_m, y_m)
         h, w = g.shape
-        if not (0 <= r < h and 0 <= c < w) or not (g.explored[r, c] or g.known_free[r, c]):
+        if not (0 <= r < h and 0 <= c < w) or not (
+            g.explored[r, c] or g.known_free[r, c] or g.prior_seen[r, c]
+        ):
             x0, x1, y0, y1 = crop_bounds_m(g)
             raise SessionError(
                 f"the point ({x_m:.2f}, {y_m:.2f}) m is outside the mapped area (map images "
@@ -357,6 +397,72 @@ class RobotSession:
             log.error("sending stop to the robot failed: %s", err)
         if not ok:
             log.error("the robot did not confirm stop: check it is at rest")
+
+    # -- contextual video --------------------------------------------------------------------
+    def preview_video(
+        self,
+        path: str,
+        camera_height_m: float | None = None,
+        pitch_deg: float = 0.0,
+        hfov_deg: float | None = None,
+        on_progress: Callable[[int, int], None] | None = None,
+        cancel: threading.Event | None = None,
+    ) -> VideoPreviewReport:
+        """Map a video of the place into the robot's memory (nothing moves). The whole video
+        is read and mapped before anything is added: any error leaves the memory as it was.
+        One preview at a time; motion calls may run meanwhile."""
+        if not self._previewing.acquire(blocking=False):
+            raise BusyError("another preview_video is still running; wait for it")
+        try:
+            try:
+                real = self.videos.resolve(path)
+                stream = open_video(real, self.videos.video)
+                inputs = (
+                    self._video_adapter.inputs(stream)
+                    if self._video_adapter is not None
+                    else VideoInputs()
+                )
+                prior = build_prior(
+                    self.navigator,
+                    stream,
+                    inputs.frames,
+                    inputs.geometry,
+                    inputs.perception,
+                    camera_height_m,
+                    pitch_deg,
+                    hfov_deg,
+                    on_progress,
+                    cancel,
+                )
+            except (VideoError, PreviewCancelled, ValueError) as err:
+                raise SessionError(f"{err} (the memory is unchanged)") from None
+            # looking (when nothing has been seen yet) must not race a starting motion call;
+            # when one runs, the robot's next frames attach the video instead
+            if self._motion.acquire(blocking=False):
+                try:
+                    result = attach_prior(self.navigator, prior)
+                finally:
+                    self._motion.release()
+            else:
+                result = attach_prior(self.navigator, prior, look=False)
+        finally:
+            self._previewing.release()
+        png = encode_png(render_nav_map(prior.grids, prior.trajectory, list(prior.objects)))
+        return VideoPreviewReport(
+            real.name,
+            prior.frames_read,
+            prior.frames_used,
+            round(prior.duration_s, 2),
+            len(prior.keyframes),
+            prior.objects_per_label(),
+            round(prior.mapped_area_m2, 2),
+            round(prior.seconds, 2),
+            result.attach.attached,
+            result.attach.step,
+            None if result.attach.transform is None else _pose(*result.attach.transform),
+            result.warnings,
+            png,
+        )
 
     # -- read-only ---------------------------------------------------------------------------
     def objects(
@@ -475,6 +581,7 @@ class RobotSession:
                 self._running,
                 self._calls,
                 self.limits,
+                nav.attachments,
             )
 
 

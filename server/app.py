@@ -11,6 +11,8 @@ from mcp.server.mcpserver import MCPServer
 
 import prompts
 import tools
+from ranger.context.access import VideoAccess, VideoAdapter
+from ranger.context.video import VideoConfig
 from ranger.envs.base import Closeable
 from ranger.session import RobotSession, SafetyLimits
 from server.settings import ServerSettings
@@ -41,25 +43,30 @@ def build_session(settings: ServerSettings) -> RobotSession:
         settings.dry_run,
         confirm_motion=settings.confirm_motion,
     )
+    adapter: VideoAdapter | None = None
     if settings.robot_url is not None:
         nav, where = _robot_navigator(settings, preset)
     else:
-        nav, where = _sim_navigator(settings, preset)
+        nav, where, adapter = _sim_navigator(settings, preset)
     target = RerunTarget.parse(settings.rerun)
     if target.enabled:
         # the subscription keeps the logger alive; rerun flushes it when the process exits
         RerunLogger(target, "ranger-server").attach(nav)
     log.info("robot ready: %s, preset %s, limits %s", where, preset.name, limits)
-    return RobotSession(nav, limits)
+    videos = VideoAccess(
+        settings.video_dirs,
+        VideoConfig(max_duration_s=settings.max_video_s),
+    )
+    return RobotSession(nav, limits, videos, adapter)
 
 
-def _sim_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator, str]:
+def _sim_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator, str, VideoAdapter]:
     from ranger.envs.sim.config import CameraConfig, SceneConfig, SimConfig
     from ranger.envs.sim.env import SimEnv, SimWorld
     from ranger.envs.sim.generator import generate_scene
     from ranger.envs.sim.scene_io import load_scene
     from ranger.perception.text_encoder import MiniLMTextEncoder
-    from ranger.presets import build_sim_navigator
+    from ranger.presets import SimVideoAdapter, build_sim_navigator
 
     scene = (
         load_scene(settings.scene_file)
@@ -69,8 +76,10 @@ def _sim_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator,
     world = SimWorld(scene, SimConfig(camera=CameraConfig(settings.width, settings.height)))
     env = SimEnv(world, seed=settings.start_seed)
     env.reset()
-    nav = build_sim_navigator(preset, env, MiniLMTextEncoder(), seed=settings.start_seed)
-    return nav, f"simulated scene {scene.name} ({len(scene.rooms)} rooms)"
+    text = MiniLMTextEncoder()
+    nav = build_sim_navigator(preset, env, text, seed=settings.start_seed)
+    adapter = SimVideoAdapter(preset, world, text, settings.start_seed)
+    return nav, f"simulated scene {scene.name} ({len(scene.rooms)} rooms)", adapter
 
 
 def _robot_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator, str]:

@@ -84,6 +84,13 @@ def serve(
         ),
     ] = None,
     output_dir: Annotated[Path | None, typer.Option(help="Folder for server outputs.")] = None,
+    video_dir: Annotated[
+        list[Path] | None,
+        typer.Option(help="Folder preview_video may read videos from (repeatable; default none)."),
+    ] = None,
+    max_video_s: Annotated[
+        float | None, typer.Option(help="Longest video preview_video accepts, seconds.")
+    ] = None,
     rerun: Annotated[
         str | None,
         typer.Option(help="Rerun recording: off (default), save:PATH.rrd, spawn, connect:ADDR."),
@@ -122,6 +129,8 @@ def serve(
             dry_run=dry_run,
             confirm_motion=confirm_motion,
             output_dir=output_dir,
+            video_dirs=tuple(video_dir) if video_dir else None,
+            max_video_s=max_video_s,
             rerun=rerun,
         )
         settings.nav_preset()

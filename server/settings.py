@@ -27,7 +27,8 @@ class ServerSettings:
     scene file; width / height: camera pixels; start_seed: the robot's random start pose.
     Limits: max_steps (per motion call), max_motion_calls, dry_run, confirm_motion (a
     motion call returns its plan and a token first, and moves when called again with it). output_dir: where each
-    motion call leaves a PNG of the map (None: nowhere). Model presets (paper, paper-rgb): the
+    motion call leaves a PNG of the map (None: nowhere). video_dirs: the only folders preview_video
+    reads (RANGER_VIDEO_DIRS: separated by the OS path separator); max_video_s: its cap. Model presets (paper, paper-rgb): the
     detector / segmenter / embedder model ids or folders, offline mode and device. rerun: off, save:PATH.rrd, spawn or
     connect:ADDR (a recording of everything the navigator does). Transport: stdio, or
     streamable HTTP on host:port (loopback unless a bearer token is set)."""
@@ -58,6 +59,8 @@ class ServerSettings:
     dry_run: bool = False
     confirm_motion: bool = False
     output_dir: Path | None = Path("out/server")
+    video_dirs: tuple[Path, ...] = ()
+    max_video_s: float = 300.0
     rerun: str = "off"
     transport: Transport = Transport.STDIO
     host: str = "127.0.0.1"
@@ -86,6 +89,11 @@ class ServerSettings:
             raise ValueError(
                 f"robot_url must start with http:// or https://, got {self.robot_url!r}"
             )
+        if not 0 < self.max_video_s <= 3600:
+            raise ValueError(f"max_video_s must be within (0, 3600], got {self.max_video_s}")
+        for d in self.video_dirs:
+            if not d.is_dir():
+                raise ValueError(f"video folder {d} does not exist or is not a folder")
         if not 0 < self.port < 65536:
             raise ValueError(f"port {self.port} is not a TCP port")
         if self.transport == Transport.HTTP and not is_loopback(self.host) and not self.token:
@@ -136,6 +144,10 @@ def _parse(name: str, raw: str, cls: type[ServerSettings]) -> object:
             return Transport(raw)
         if name in ("scene_file", "output_dir"):
             return Path(raw)
+        if name == "video_dirs":
+            return tuple(Path(p) for p in raw.split(os.pathsep) if p)
+        if isinstance(default, float):
+            return float(raw)
         return raw
     except ValueError:
         raise ValueError(f"RANGER_{name.upper()}={raw!r} is not a valid value") from None

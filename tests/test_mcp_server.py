@@ -96,7 +96,8 @@ async def test_tools_are_listed_with_schemas_and_annotations(factory: Factory) -
             "get_observation",
             "get_status",
             "stop",
-        }  # preview_video arrives with the contextual-video issue
+            "preview_video",
+        }
         for name in ("list_objects", "get_value_map", "get_observation", "get_status"):
             ann = tools[name].annotations
             assert ann is not None and ann.read_only_hint is True
@@ -107,6 +108,10 @@ async def test_tools_are_listed_with_schemas_and_annotations(factory: Factory) -
         q = tools["find_object"].input_schema["properties"]["query"]
         assert q["maxLength"] == 500 and "description" in q
         assert "max_steps" in tools["find_object"].input_schema["properties"]
+        pv = tools["preview_video"]
+        assert pv.annotations is not None and pv.annotations.read_only_hint is False
+        assert pv.output_schema is not None and "attached" in pv.output_schema["properties"]
+        assert pv.input_schema["required"] == ["path"]
 
 
 async def test_find_then_read_only_tools(factory: Factory, world: SimWorld, tmp_path: Path) -> None:
@@ -490,3 +495,57 @@ async def test_find_object_with_the_camera_only_preset(
         assert res is not None and res["found"] is True and res["object"]["label"] == "bed"
         r = await c.call_tool("get_status", {})
         assert not r.is_error and r.structured_content is not None
+
+
+async def test_preview_video_then_find_object(
+    world: SimWorld, text: MiniLMTextEncoder, tmp_path: Path
+) -> None:
+    """A tour video of the place through preview_video, then find_object: the robot starts
+    near the tour's end, attaches, and heads for what the video saw."""
+    from ranger.context.access import VideoAccess
+    from ranger.envs.sim.video import TourConfig, plan_tour, write_tour_video
+    from ranger.presets import SimVideoAdapter
+
+    tour = TourConfig(pitch_deg=0.0, pitch_bob_deg=0.5, min_duration_s=15.0, max_duration_s=40.0)
+    poses = plan_tour(world, tour)
+    videos = tmp_path / "videos"
+    write_tour_video(world, poses, videos / "tour.mp4", tour.fps)
+    end = poses[-1]
+    rows, cols = np.nonzero(world.navgrid.navigable)
+    xs, ys = world.navgrid.to_world(rows, cols)
+    k = int(np.argmin(np.abs(np.hypot(xs - end.x_m, ys - end.y_m) - 0.7)))
+
+    def build(_: ServerSettings) -> RobotSession:
+        env = SimEnv(world, seed=0)
+        env.reset(AgentState(float(xs[k]), float(ys[k]), end.yaw_rad + 0.5))
+        preset = get_preset("privileged")
+        nav = build_sim_navigator(preset, env, text)
+        return RobotSession(
+            nav, SafetyLimits(), VideoAccess((videos,)), SimVideoAdapter(preset, world, text)
+        )
+
+    progress: list[float] = []
+
+    async def on_progress(p: float, total: float | None, message: str | None) -> None:
+        progress.append(p)
+
+    async with Client(build_server(ServerSettings(output_dir=None), build)) as c:
+        bad = await c.call_tool("preview_video", {"path": "../outside.mp4"})
+        assert bad.is_error and "outside the folders" in _text(bad)
+        r = await c.call_tool("preview_video", {"path": "tour.mp4"}, progress_callback=on_progress)
+        assert not r.is_error, _text(r)
+        info = r.structured_content
+        assert info is not None and info["frames_read"] == len(poses) and info["keyframes"] >= 10
+        assert any(isinstance(b, ImageContent) for b in r.content)
+        assert progress and progress[-1] <= len(poses)
+        seen = [
+            label for label in ("bed", "sofa", "toilet", "tv monitor") if label in info["objects"]
+        ]
+        assert seen, info["objects"]
+        f = await c.call_tool("find_object", {"query": seen[0], "max_steps": 200})
+        res = f.structured_content
+        assert res is not None and res["found"], _text(f)
+        status = await c.call_tool("get_status", {})
+        st = status.structured_content
+        assert st is not None and st["videos"][0]["video"] == "tour.mp4"
+        assert st["videos"][0]["attached"] and st["videos"][0]["attach_step"] is not None

@@ -13,10 +13,20 @@ from tools import (
     get_value_map,
     list_objects,
     navigate_to,
+    preview_video,
     stop,
 )
 
-MODULES = (find_object, navigate_to, list_objects, get_value_map, get_observation, get_status, stop)
+MODULES = (
+    find_object,
+    navigate_to,
+    preview_video,
+    list_objects,
+    get_value_map,
+    get_observation,
+    get_status,
+    stop,
+)
 
 
 def register_all(server: MCPServer[Any]) -> None:

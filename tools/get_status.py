@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Any
 
 from mcp.server.mcpserver import Context, MCPServer
@@ -11,8 +12,14 @@ from pydantic import BaseModel, Field
 from tools._common import READ_ONLY, PoseInfo, in_thread, session_of, structured
 
 DESCRIPTION = """Where the robot is and what it knows (read-only): pose, actions taken,
-mapped floor area, objects and keyframes in memory, the motion call running (if any) and the
-safety limits of this server."""
+mapped floor area, objects and keyframes in memory, the motion call running (if any), the
+safety limits of this server and the previewed videos (attached to the map or pending)."""
+
+
+class VideoState(BaseModel):
+    video: str = Field(description="The previewed video.")
+    attached: bool = Field(description="True once tied to the robot's map.")
+    attach_step: int | None = Field(None, description="Robot step count when it attached.")
 
 
 class StatusInfo(BaseModel):
@@ -26,6 +33,9 @@ class StatusInfo(BaseModel):
     max_steps_per_call: int
     max_motion_calls: int | None
     dry_run: bool = Field(description="True when motion tools only plan.")
+    videos: list[VideoState] = Field(
+        default_factory=list, description="Previewed videos, attached or still pending."
+    )
 
 
 async def get_status(ctx: Context[Any]) -> Annotated[CallToolResult, StatusInfo]:
@@ -42,6 +52,10 @@ async def get_status(ctx: Context[Any]) -> Annotated[CallToolResult, StatusInfo]
         max_steps_per_call=st.limits.max_steps_per_call,
         max_motion_calls=st.limits.max_motion_calls,
         dry_run=st.limits.dry_run,
+        videos=[
+            VideoState(video=Path(v.source).name, attached=v.attached, attach_step=v.step)
+            for v in st.videos
+        ],
     )
     run = f"running {st.running}" if st.running else "idle"
     where = f" at ({info.pose.x_m:.2f}, {info.pose.y_m:.2f})" if info.pose else ""
@@ -49,6 +63,9 @@ async def get_status(ctx: Context[Any]) -> Annotated[CallToolResult, StatusInfo]
         f"Robot {run}{where}; {st.steps_total} steps, {st.mapped_area_m2:.1f} m^2 mapped, "
         f"{st.objects} objects, {st.keyframes} keyframes."
     )
+    if st.videos:
+        n = sum(v.attached for v in st.videos)
+        text += f" Videos: {n} of {len(st.videos)} attached."
     return structured(info, text)
 
 

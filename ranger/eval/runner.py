@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ranger.context.prior import PriorMap
 from ranger.envs.sim.agent import AgentState
 from ranger.envs.sim.bench import git_commit
 from ranger.envs.sim.config import CameraConfig, SceneConfig, SimConfig
@@ -63,6 +64,8 @@ class EpisodeRecord:
     keyframes: int
     wall_s: float
     rerun_ms_median: float | None = None
+    context_attached: bool | None = None  # with a contextual video: whether it attached
+    context_attach_step: int | None = None
 
 
 def _peak_rss_mb() -> float:
@@ -78,12 +81,17 @@ def run_episode(
     seed: int,
     rerun: RerunTarget | None = None,
     perception: Perception | None = None,
+    prior: PriorMap | None = None,
 ) -> tuple[EpisodeRecord, list[float]]:
     """One episode; returns its record and the agent-side step times (ms). perception:
-    loaded models shared between episodes (model presets only)."""
+    loaded models shared between episodes (model presets only); prior: a contextual video's
+    map, added before the episode starts (it attaches when the robot recognises it)."""
     env = SimEnv(world, seed=seed)
     env.reset(AgentState(episode.start_x_m, episode.start_y_m, episode.start_yaw_rad))
     nav = build_sim_navigator(preset, env, text, seed=seed, perception=perception)
+    if prior is not None:
+        nav.look()
+        nav.add_prior(prior)
     truth = env.privileged
     logger = None
     true_xy: list[tuple[float, float]] = [(truth.state.x_m, truth.state.y_m)]
@@ -127,6 +135,8 @@ def run_episode(
         len(nav.memory),
         wall,
         float(np.median(logger.step_ms)) if logger is not None and logger.step_ms else None,
+        nav.attachments[0].attached if prior is not None else None,
+        nav.attachments[0].step if prior is not None else None,
     )
     return rec, list(res.agent_step_ms)
 
@@ -168,12 +178,23 @@ def run_eval(
             times.extend(t)
             if progress is not None:
                 progress(rec, len(records), total)
+    return summarize(cfg, preset, preset.name, records, times)
+
+
+def summarize(
+    cfg: EvalConfig,
+    preset: Preset,
+    name: str,
+    records: list[EpisodeRecord],
+    times: list[float],
+) -> dict[str, object]:
+    """The report of a run: metrics over its episode records (see `ranger eval --help`)."""
     arr = {
         k: np.array([getattr(r, k) for r in records], dtype=np.float64)
         for k in ("success", "spl", "soft_spl", "dtg_m", "steps")
     }
     return {
-        "preset": preset.name,
+        "preset": name,
         "seed": cfg.seed,
         "scenes": cfg.scenes,
         "episodes_per_scene": cfg.episodes_per_scene,
