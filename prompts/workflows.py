@@ -1,4 +1,5 @@
-"""The workflows: find something, report what was seen, look before moving."""
+"""The workflows: find something, report what was seen, look before moving, learn the place
+from a video first."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ from mcp.server.mcpserver import UserMessage
 _RULES = """Rules for driving this robot:
 - Motion tools (find_object, navigate_to) move a real or simulated robot and may take minutes;
   only one runs at a time. Read-only tools (list_objects, get_value_map, get_observation,
-  get_status) never move it and answer while a motion call runs.
+  get_status) never move it and answer while a motion call runs. preview_video never moves it
+  either; it learns the place from a video so that later searches are faster.
 - Positions are meters in the robot's map frame (x, y on the floor, z up); the origin is where
   mapping began, not a room landmark, so describe places by the objects near them.
 - If a result says stop_reason 'cancelled', 'step_limit' or 'not_found', say so plainly; never
@@ -64,8 +66,32 @@ Describe the most promising places from top_cells, then ask me whether to call f
     ]
 
 
+def learn_from_video(video: str, what: str) -> list[UserMessage]:
+    """Learn the place from a video, then find something in it."""
+    return [
+        UserMessage(
+            f"""Use the video {video!r} of this place, then find {what!r}.
+
+1. Call preview_video with path={video!r}. Report what it found (objects per label, mapped
+   area) and whether it attached to the robot's map. If it reports an error, say so and stop.
+2. Call find_object with query={what!r}. If the video showed it, the robot heads there and
+   checks it with its own camera; if not, it explores the rest first.
+3. Report as for any search (found or not, position, steps), and whether the video attached
+   (get_status lists the videos). A video of another place never attaches: say so if that
+   is what happened.
+
+{_RULES}"""
+        )
+    ]
+
+
 PROMPTS: tuple[tuple[Callable[..., list[UserMessage]], str, str], ...] = (
     (find_and_report, "Find an object", "Find an object with the robot and report where it is."),
     (what_have_you_seen, "What have you seen?", "Summarise the map without moving."),
     (look_before_moving, "Look before moving", "Show the value map and plan before moving."),
+    (
+        learn_from_video,
+        "Learn the place from a video",
+        "Preview a video of the place, then find an object in it.",
+    ),
 )

@@ -248,6 +248,10 @@ def sim_video(
         float | None, typer.Option(help="Camera height of the person filming (default: robot's).")
     ] = None,
     tour_seed: Annotated[int, typer.Option(help="Seed of the tour.")] = 0,
+    pitch_deg: Annotated[
+        float, typer.Option(help="Camera tilt, degrees (0: level, as preview_video assumes).")
+    ] = -8.0,
+    pitch_bob_deg: Annotated[float, typer.Option(help="Tilt wobble of the walk, degrees.")] = 2.0,
 ) -> None:
     """Write a human-like traversal video of a scene with its true camera poses."""
     from ranger.envs.sim.video import TourConfig, plan_tour, write_tour_video
@@ -262,6 +266,8 @@ def sim_video(
         min_duration_s=min_duration_s,
         max_duration_s=max_duration_s,
         camera_height_m=camera_height_m,
+        pitch_deg=pitch_deg,
+        pitch_bob_deg=pitch_bob_deg,
         seed=tour_seed,
     )
     poses = plan_tour(world, cfg)

@@ -28,7 +28,9 @@ INSTRUCTIONS = """RANGER drives a robot that finds objects from its camera alone
 Call list_objects first to see what is already mapped (read-only), then find_object to
 explore for something new or navigate_to to go to a mapped object or point. Motion calls run
 one at a time, report progress and can be cancelled (or call stop). get_value_map shows where
-a query is likely to be; get_observation shows the camera view."""
+a query is likely to be; get_observation shows the camera view. Given a video of the place
+(in a folder the server allows), preview_video learns it first without moving, and later
+searches go straight to what it showed."""
 
 
 def build_session(settings: ServerSettings) -> RobotSession:

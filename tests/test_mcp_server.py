@@ -396,7 +396,15 @@ async def test_motion_call_cap(factory: Factory) -> None:
 async def test_prompts(factory: Factory) -> None:
     async with _client(factory) as c:
         names = {p.name for p in (await c.list_prompts()).prompts}
-        assert names == {"find_and_report", "what_have_you_seen", "look_before_moving"}
+        assert names == {
+            "find_and_report",
+            "what_have_you_seen",
+            "look_before_moving",
+            "learn_from_video",
+        }
+        v = await c.get_prompt("learn_from_video", {"video": "tour.mp4", "what": "bed"})
+        vb = v.messages[0].content
+        assert isinstance(vb, TextContent) and "preview_video" in vb.text and "tour.mp4" in vb.text
         p = await c.get_prompt("find_and_report", {"what": "toilet"})
         body = p.messages[0].content
         assert isinstance(body, TextContent)
@@ -549,3 +557,12 @@ async def test_preview_video_then_find_object(
         st = status.structured_content
         assert st is not None and st["videos"][0]["video"] == "tour.mp4"
         assert st["videos"][0]["attached"] and st["videos"][0]["attach_step"] is not None
+
+
+def test_video_settings(tmp_path: Path) -> None:
+    s = ServerSettings.from_env({"RANGER_VIDEO_DIRS": f"{tmp_path}", "RANGER_MAX_VIDEO_S": "45.5"})
+    assert s.video_dirs == (tmp_path,) and s.max_video_s == 45.5
+    with pytest.raises(ValueError, match="does not exist"):
+        ServerSettings(video_dirs=(tmp_path / "nope",))
+    with pytest.raises(ValueError, match="max_video_s"):
+        ServerSettings(max_video_s=0)
