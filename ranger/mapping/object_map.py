@@ -149,6 +149,39 @@ class ObjectMap:
         s_geo = geometric_overlap(obj.points, obs.points_world, c.overlap_voxel_m)
         return c.w_vis * s_vis + c.w_geo * s_geo
 
+    def _best_match(self, obs: ObjectObservation) -> MappedObject | None:
+        """The object obs associates with (similarity >= tau), if any."""
+        best, best_s = None, -np.inf
+        for o in self._objects.values():
+            s = self.similarity(o, obs)
+            if s > best_s:
+                best, best_s = o, s
+        return best if best is not None and best_s >= self.config.tau else None
+
+    def _add(self, obs: ObjectObservation, labels: Counter[str], n: int, step: int) -> int:
+        oid = self._next_id
+        self._next_id += 1
+        self._objects[oid] = MappedObject(
+            oid, obs.points_world, obs.feature.copy(), obs.score, labels, n, 0, 0, step, step
+        )
+        return oid
+
+    def _fuse(
+        self, best: MappedObject, obs: ObjectObservation, labels: Counter[str], n: int
+    ) -> None:
+        """Merge n detections' worth of obs into best (feature weighted by counts)."""
+        c = self.config
+        best.feature = normalize(best.feature * best.n_detections + obs.feature * n).astype(
+            np.float32
+        )
+        merged = voxel_downsample(np.vstack([best.points, obs.points_world]), c.voxel_m)
+        if len(merged) > c.max_points:
+            merged = merged[np.linspace(0, len(merged) - 1, c.max_points).astype(np.int64)]
+        best.points = merged
+        best.confidence = max(best.confidence, obs.score)
+        best.label_counts.update(labels)
+        best.n_detections += n
+
     def update(self, observations: list[ObjectObservation], step: int) -> list[int]:
         """Associate and fuse; returns the object id each observation went to (-1 if too small)."""
         c = self.config
@@ -159,37 +192,11 @@ class ObjectMap:
                 ids.append(-1)
                 continue
             obs = ObjectObservation(obs.label, obs.score, pts, obs.feature)
-            best, best_s = None, -np.inf
-            for o in self._objects.values():
-                s = self.similarity(o, obs)
-                if s > best_s:
-                    best, best_s = o, s
-            if best is None or best_s < c.tau:
-                oid = self._next_id
-                self._next_id += 1
-                self._objects[oid] = MappedObject(
-                    oid,
-                    pts,
-                    obs.feature.copy(),
-                    obs.score,
-                    Counter({obs.label: 1}),
-                    1,
-                    0,
-                    0,
-                    step,
-                    step,
-                )
-                ids.append(oid)
+            best = self._best_match(obs)
+            if best is None:
+                ids.append(self._add(obs, Counter({obs.label: 1}), 1, step))
                 continue
-            n = best.n_detections
-            best.feature = normalize(best.feature * n + obs.feature).astype(np.float32)
-            merged = voxel_downsample(np.vstack([best.points, pts]), c.voxel_m)
-            if len(merged) > c.max_points:
-                merged = merged[np.linspace(0, len(merged) - 1, c.max_points).astype(np.int64)]
-            best.points = merged
-            best.confidence = max(best.confidence, obs.score)
-            best.label_counts[obs.label] += 1
-            best.n_detections += 1
+            self._fuse(best, obs, Counter({obs.label: 1}), 1)
             best.last_step = step
             best.unverified = False
             ids.append(best.id)
@@ -202,43 +209,17 @@ class ObjectMap:
         object here by the same association rule as detections, else added. The copies are
         unverified and their in-view counters start at zero, so only what the robot sees
         decides whether they are confirmed; the sources are left unchanged. Returns the ids."""
-        c = self.config
         ids = []
         for src in objects:
             pts = src.points @ T_dst_src[:3, :3].T + T_dst_src[:3, 3]
             obs = ObjectObservation(src.label, src.confidence, pts, src.feature)
-            best, best_s = None, -np.inf
-            for o in self._objects.values():
-                s = self.similarity(o, obs)
-                if s > best_s:
-                    best, best_s = o, s
-            if best is None or best_s < c.tau:
-                oid = self._next_id
-                self._next_id += 1
-                self._objects[oid] = MappedObject(
-                    oid,
-                    pts,
-                    src.feature.copy(),
-                    src.confidence,
-                    Counter(src.label_counts),
-                    src.n_detections,
-                    0,
-                    0,
-                    step,
-                    step,
-                    True,
-                )
+            best = self._best_match(obs)
+            if best is None:
+                oid = self._add(obs, Counter(src.label_counts), src.n_detections, step)
+                self._objects[oid].unverified = True
                 ids.append(oid)
                 continue
-            n, m = best.n_detections, src.n_detections
-            best.feature = normalize(best.feature * n + src.feature * m).astype(np.float32)
-            merged = voxel_downsample(np.vstack([best.points, pts]), c.voxel_m)
-            if len(merged) > c.max_points:
-                merged = merged[np.linspace(0, len(merged) - 1, c.max_points).astype(np.int64)]
-            best.points = merged
-            best.confidence = max(best.confidence, src.confidence)
-            best.label_counts.update(src.label_counts)
-            best.n_detections += m
+            self._fuse(best, obs, src.label_counts, src.n_detections)
             ids.append(best.id)
         return ids
 
