@@ -152,8 +152,8 @@ def test_priority_and_blacklist() -> None:
 
 
 def test_forgiving_frontiers_keeps_object_bans() -> None:
-    """Frontiers banned for bumps or no progress get a second chance when nothing else is
-    left; false-positive objects stay banned."""
+    """Frontiers banned for bumps or no progress, and objects given up for want of progress,
+    get a second chance when nothing else is left; false-positive objects stay banned."""
     g = _grids()
     _room(g, door=True)
     planner = HierarchicalPlanner(PlannerConfig())
@@ -161,10 +161,12 @@ def test_forgiving_frontiers_keeps_object_bans() -> None:
     assert first is not None and first.mode == Mode.EXPLORE
     planner.ban(first.key, "blocked")
     planner.ban("object:3", "failed verification")
+    planner.ban("object:4", "no progress")  # regression: a goal given up at a doorway
     assert planner.select(_ctx(g, [])) is None  # the only frontier is banned
     assert planner.forgive_frontiers()
     again = planner.select(_ctx(g, []))
     assert again is not None and again.key == first.key
+    # the object whose way was blocked gets a second chance, the false positive does not
     assert planner.blacklist == {"object:3": "failed verification"}
     assert not HierarchicalPlanner(PlannerConfig()).forgive_frontiers()
 

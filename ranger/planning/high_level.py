@@ -25,6 +25,8 @@ from ranger.mapping.grids import Frontier, OccupancyGrids
 from ranger.mapping.object_map import MappedObject
 
 FAILED_VERIFICATION = "failed verification"
+#: object bans that a second chance may lift (the way there was blocked, not the object)
+_RETRIABLE = frozenset({"no progress", "unreached within the step budget", "unreachable"})
 
 
 class Mode(StrEnum):
@@ -178,9 +180,14 @@ class HierarchicalPlanner:
         return o.n_in_view >= c.tau_obs and o.n_missed > o.n_detections
 
     def forgive_frontiers(self) -> bool:
-        """Lift the bans on frontiers (blocked, no progress, unreachable) once the map has
+        """Lift the bans on frontiers (blocked, no progress, unreachable) and on objects
+        given up for want of progress (not those that failed verification) once the map has
         changed enough that they may be worth another try; True if any was lifted."""
-        keys = [k for k in self.blacklist if k.startswith("frontier:")]
+        keys = [
+            k
+            for k, why in self.blacklist.items()
+            if k.startswith("frontier:") or (k.startswith("object:") and why in _RETRIABLE)
+        ]
         for k in keys:
             del self.blacklist[k]
         had = bool(keys or self._banned_xy)
