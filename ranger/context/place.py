@@ -19,7 +19,14 @@ import numpy as np
 
 from ranger.camera import CameraIntrinsics
 from ranger.geometry.base import PointMap
-from ranger.geometry.rgb.features import FeatureConfig, Features, OrbExtractor, match_global
+from ranger.geometry.rgb.features import (
+    FeatureConfig,
+    Features,
+    OrbExtractor,
+    bit_distances,
+    descriptor_bits,
+    match_global,
+)
 from ranger.geometry.rgb.keyframes import global_descriptor
 from ranger.geometry.rgb.planar import PlanarPose, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseSolverConfig, fit_planar_pose
@@ -189,7 +196,7 @@ class PlaceIndex:
             n = self.config.vote_features
             for k, e in enumerate(self.entries):
                 d = e.features.desc[np.isfinite(e.points_world[:, 0])][:n]
-                rows.append(np.unpackbits(d, axis=1).astype(np.float32))
+                rows.append(descriptor_bits(d))
                 owner.append(np.full(len(d), k))
             bits = np.vstack(rows) if rows else np.zeros((0, 256), np.float32)
             self._bank = (
@@ -209,10 +216,9 @@ class PlaceIndex:
         tiny = np.array([float(e.descriptor @ desc) for e in self.entries])
         if len(bits) == 0:
             return [int(k) for k in np.argsort(-tiny)[: c.candidates]]
-        q = np.unpackbits(feats.desc[: c.vote_features * 2], axis=1).astype(np.float32)
-        d = q.sum(1)[:, None] + bits.sum(1)[None, :] - 2.0 * (q @ bits.T)
+        d = bit_distances(descriptor_bits(feats.desc[: c.vote_features * 2]), bits)
         j = d.argmin(axis=1)
-        good = d[np.arange(len(q)), j] <= c.features.max_hamming * 0.75
+        good = d[np.arange(len(d)), j] <= c.features.max_hamming * 0.75
         votes = np.bincount(owner[j[good]], minlength=len(self.entries)).astype(np.float64)
         order = np.lexsort((-tiny, -votes))
         return [int(k) for k in order[: c.candidates] if votes[k] > 0]

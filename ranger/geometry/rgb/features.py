@@ -49,12 +49,20 @@ class OrbExtractor:
         return Features(np.array([k.pt for k in kps], dtype=np.float32), desc)
 
 
-def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(len(a), len(b)) Hamming distances; on 0/1 floats |x - y|^2 = |x| + |y| - 2 x.y is
-    exact and one BLAS product (about 4 ms for 600 x 600 here)."""
-    x = np.unpackbits(a, axis=1).astype(np.float32)
-    y = np.unpackbits(b, axis=1).astype(np.float32)
+def descriptor_bits(desc: np.ndarray) -> np.ndarray:
+    """(N, 256) float32 0/1 bits of (N, 32) uint8 ORB descriptors."""
+    return np.unpackbits(desc, axis=1).astype(np.float32)
+
+
+def bit_distances(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(len(x), len(y)) Hamming distances between descriptor_bits rows; on 0/1 floats
+    |x - y|^2 = |x| + |y| - 2 x.y is exact and one BLAS product."""
     return np.asarray(x.sum(1)[:, None] + y.sum(1)[None, :] - 2.0 * (x @ y.T))
+
+
+def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a), len(b)) Hamming distances of packed descriptors (about 4 ms for 600 x 600)."""
+    return bit_distances(descriptor_bits(a), descriptor_bits(b))
 
 
 def match_guided(
