@@ -18,6 +18,7 @@ import numpy as np
 
 from ranger.context.place import PlaceIndex, frame_transform, planar_of
 from ranger.context.prior import PriorMap, transforms_agree
+from ranger.planning.fmm import Pose2D
 
 
 @dataclass(frozen=True)
@@ -142,8 +143,7 @@ class PriorAttacher:
             for k in np.unique(np.linspace(0, len(entries) - 1, n).astype(int)):
                 e = entries[int(k)]
                 p.tries += 1
-                pitch = math.asin(float(np.clip(e.T_world_cam[2, 2], -1.0, 1.0)))
-                pl = live.locate_entry(e, pitch)
+                pl = live.locate_entry(e, Pose2D.from_T_world_cam(e.T_world_cam).pitch_rad)
                 if pl is None:
                     continue
                 T = frame_transform(pl.T_index_cam, e.T_world_cam)

@@ -30,6 +30,7 @@ from ranger.geometry.rgb.features import (
 from ranger.geometry.rgb.keyframes import global_descriptor
 from ranger.geometry.rgb.planar import PlanarPose, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseSolverConfig, fit_planar_pose
+from ranger.planning.fmm import Pose2D
 
 
 @dataclass(frozen=True)
@@ -253,20 +254,15 @@ class PlaceIndex:
         T_world_cam = np.eye(4)
         T_world_cam[:3, :3] = R_cam_world.T
         T_world_cam[:3, 3] = (-R_cam_world.T @ tvec).ravel()
-        forward, right = T_world_cam[:3, 2], T_world_cam[:3, 0]
+        pnp = Pose2D.from_T_world_cam(T_world_cam)
         if (
             abs(T_world_cam[2, 3] - camera_height_m) > c.height_tolerance * camera_height_m
-            or abs(math.asin(float(np.clip(forward[2], -1, 1))) - pitch_rad) > c.tilt_tolerance_rad
-            or abs(float(right[2])) > math.sin(c.tilt_tolerance_rad)
+            or abs(pnp.pitch_rad - pitch_rad) > c.tilt_tolerance_rad
+            or abs(float(T_world_cam[2, 0])) > math.sin(c.tilt_tolerance_rad)  # roll
         ):
             self.rejections["implausible camera"] += 1
             return None  # a camera in the floor, or tilted: the matches agree by accident
-        guess = PlanarPose(
-            float(T_world_cam[0, 3]),
-            float(T_world_cam[1, 3]),
-            math.atan2(float(forward[1]), float(forward[0])),
-            pitch_rad,
-        )
+        guess = PlanarPose(pnp.x_m, pnp.y_m, pnp.yaw_rad, pitch_rad)
         sel = inl.ravel()
         uv_kf = e.features.uv[i[sel]].astype(np.float64)
         T_kf = e.T_world_cam

@@ -26,6 +26,7 @@ from ranger.context.preview import build_prior
 from ranger.context.prior import PriorMap
 from ranger.context.video import open_video
 from ranger.envs.sim.agent import AgentState
+from ranger.envs.sim.categories import OBJECTNAV_CATEGORIES
 from ranger.envs.sim.config import CameraConfig, SceneConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.episodes import Episode, SceneRef
@@ -87,11 +88,7 @@ def contextual_episodes(
     cand = np.flatnonzero((d >= lo) & (d <= hi))
     if len(cand) == 0:
         cand = np.argsort(d)[:20]
-    present = [
-        c
-        for c in ("chair", "bed", "plant", "toilet", "tv_monitor", "sofa")
-        if world.goal(c).view_points.any()
-    ]
+    present = [c for c in OBJECTNAV_CATEGORIES if world.goal(c).view_points.any()]
     order = [present[int(i)] for i in rng.permutation(len(present))]
     out: list[Episode] = []
     tries = 0
