@@ -241,7 +241,6 @@ class Navigator:
         self.planner.reset()
         self.trajectory: list[Pose2D] = []
         self.last_frame: Frame | None = None
-        self.last_T_world_cam: np.ndarray | None = None
         self.last_estimate: GeometryEstimate | None = None
         #: keyframes of the live map, for attaching videos added later
         self.place_index = PlaceIndex(self.intrinsics, self.config.place)
@@ -271,6 +270,11 @@ class Navigator:
         return self._goal_text
 
     @property
+    def last_T_world_cam(self) -> np.ndarray | None:
+        """The camera pose of the last frame (map frame), if any."""
+        return None if self.last_estimate is None else self.last_estimate.T_world_cam
+
+    @property
     def pose(self) -> Pose2D | None:
         return self.trajectory[-1] if self.trajectory else None
 
@@ -295,7 +299,6 @@ class Navigator:
         self.last_frame = frame
         geo = self.geometry.track(frame, self._last_action)
         self.last_estimate = geo
-        self.last_T_world_cam = geo.T_world_cam
         if self.grids is None:
             self.grids = OccupancyGrids(
                 self.config.grid, (float(geo.T_world_cam[0, 3]), float(geo.T_world_cam[1, 3]))

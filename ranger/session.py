@@ -21,7 +21,7 @@ import numpy as np
 from ranger.context.access import VideoAccess, VideoAdapter, VideoInputs
 from ranger.context.attach import AttachReport
 from ranger.context.preview import PreviewCancelled, attach_prior, build_prior
-from ranger.context.video import VideoError, open_video
+from ranger.context.video import open_video
 from ranger.envs.base import Haltable
 from ranger.navigator import (
     MAX_QUERY_CHARS,
@@ -434,7 +434,7 @@ class RobotSession:
                     on_progress,
                     cancel,
                 )
-            except (VideoError, PreviewCancelled, ValueError) as err:
+            except (ValueError, PreviewCancelled) as err:  # VideoError is a ValueError
                 raise SessionError(f"{err} (the memory is unchanged)") from None
             # looking (when nothing has been seen yet) must not race a starting motion call;
             # when one runs, the robot's next frames attach the video instead

@@ -70,7 +70,7 @@ class PriorAttacher:
     def __init__(self, config: AttachConfig | None = None) -> None:
         self.config = config or AttachConfig()
         self._pending: list[_Pending] = []
-        self._reports: dict[int, AttachReport] = {}
+        self._reports: dict[int, AttachReport] = {}  # attached priors only
         self._order: list[PriorMap] = []
 
     @property
@@ -80,14 +80,12 @@ class PriorAttacher:
     def add(self, prior: PriorMap) -> None:
         self._pending.append(_Pending(prior))
         self._order.append(prior)
-        self._reports[id(prior)] = AttachReport(prior.source, False, None, None, 0, 0)
 
     def report(self, prior: PriorMap) -> AttachReport:
-        r = self._reports[id(prior)]
         for p in self._pending:
             if p.prior is prior:
-                return AttachReport(r.source, False, None, None, 0, p.tries)
-        return r
+                return AttachReport(prior.source, False, None, None, 0, p.tries)
+        return self._reports[id(prior)]
 
     def reports(self) -> tuple[AttachReport, ...]:
         """One report per prior, in the order they were added."""

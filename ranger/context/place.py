@@ -11,7 +11,6 @@ agrees. Works with any geometry: the points come from whatever point map the key
 from __future__ import annotations
 
 import math
-from collections import Counter
 from dataclasses import dataclass, field
 
 import cv2
@@ -123,8 +122,6 @@ class PlaceIndex:
         self._K = intrinsics.scaled(*self._size).K
         self._orb = OrbExtractor(self.config.features)
         self.entries: list[PlaceEntry] = []
-        #: why verifications failed, by reason (diagnostics)
-        self.rejections: Counter[str] = Counter()
         self._bank: tuple[int, np.ndarray, np.ndarray] | None = None
 
     def __len__(self) -> int:
@@ -233,7 +230,6 @@ class PlaceIndex:
         known = np.isfinite(e.points_world[i, 0])
         i, j = i[known], j[known]
         if len(i) < c.min_inliers:
-            self.rejections["few matches with depth"] += 1
             return None
         obj = e.points_world[i].astype(np.float64)
         img = feats.uv[j].astype(np.float64)
@@ -248,7 +244,6 @@ class PlaceIndex:
             flags=cv2.SOLVEPNP_EPNP,
         )
         if not ok or inl is None or len(inl) < max(c.min_inliers, c.attach_inlier_ratio * len(i)):
-            self.rejections["few PnP inliers"] += 1
             return None
         R_cam_world, _ = cv2.Rodrigues(rvec)
         T_world_cam = np.eye(4)
@@ -260,7 +255,6 @@ class PlaceIndex:
             or abs(pnp.pitch_rad - pitch_rad) > c.tilt_tolerance_rad
             or abs(float(T_world_cam[2, 0])) > math.sin(c.tilt_tolerance_rad)  # roll
         ):
-            self.rejections["implausible camera"] += 1
             return None  # a camera in the floor, or tilted: the matches agree by accident
         guess = PlanarPose(pnp.x_m, pnp.y_m, pnp.yaw_rad, pitch_rad)
         sel = inl.ravel()
@@ -278,12 +272,10 @@ class PlaceIndex:
             c.solver,
         )
         if fit.inlier_count < max(c.min_inliers, 0.7 * len(sel)):
-            self.rejections["planar refinement disagrees"] += 1
             return None
         p = fit.pose
         if math.hypot(p.x_m - guess.x_m, p.y_m - guess.y_m) > 0.3 or abs(
             wrap(p.yaw_rad - guess.yaw_rad)
         ) > math.radians(8):
-            self.rejections["planar refinement moved"] += 1
             return None
         return Placement(p.T_world_cam(camera_height_m), p, fit.inlier_count, k)
