@@ -58,7 +58,9 @@ class NavigatorSettings:
     parallax_moves: forward steps taken while almost nothing is mapped (less than
     parallax_area_m2) and there is nothing to head for: monocular depth needs a baseline,
     and turning in place gives none; mask_depth_band: keep only a detection's points within
-    this fraction (at least 0.25 m) of its median depth (None keeps all: exact depth)."""
+    this fraction (at least 0.25 m) of its median depth (None keeps all: exact depth);
+    max_mark_clears: times per call that a robot boxed in by its own collision marks clears
+    them and tries again (move_base's "clear costmap" recovery)."""
 
     perceive_every_frame: bool = True
     vocabulary: tuple[str, ...] = ()
@@ -68,6 +70,7 @@ class NavigatorSettings:
     parallax_moves: int = 6
     parallax_area_m2: float = 1.5
     mask_depth_band: float | None = None
+    max_mark_clears: int = 3
     seed: int = 0
 
 
@@ -254,6 +257,7 @@ class Navigator:
         self._scan_turns = 0
         self._parallax_moves = 0
         self._forgiven = False
+        self._mark_clears = 0
         self._env_ms = 0.0
 
     def subscribe(self, listener: Callable[[StepEvent], None]) -> None:
@@ -480,10 +484,9 @@ class Navigator:
         return done
 
     def _objects_in_view(self, geo: GeometryEstimate) -> set[int]:
-        """Objects whose centre projects into the image, in front, within 4 m, unoccluded.
-
-        The object's own near surface is up to its half-size in front of its centre, so only
-        something nearer than that (plus a margin) counts as hiding it."""
+        """Objects whose centre projects into the image, in front, within 4 m, unoccluded:
+        the depth seen at the centre's pixel is not well in front of the object's nearest
+        point (a wall between the robot and an object only a video showed hides it)."""
         pm = geo.point_map
         if pm is None:
             return set()
@@ -504,13 +507,12 @@ class Navigator:
             ):
                 continue
             r, c = min(int(v / s), h - 1), min(int(u / s), w - 1)
-            lo, hi = o.bbox
-            half_size = 0.5 * float(np.linalg.norm(hi - lo))
-            if (
-                pm.confidence[r, c] >= CONFIDENCE_THRESHOLD
-                and pm.points_cam[r, c, 2] + 0.3 + half_size < pc[2]
-            ):
-                continue  # something nearer hides it
+            if pm.confidence[r, c] >= CONFIDENCE_THRESHOLD:
+                z = o.points @ T_cam_world[2, :3] + T_cam_world[2, 3]
+                front = z[z > 0.1]
+                nearest = float(front.min()) if front.size else float(pc[2])
+                if pm.points_cam[r, c, 2] + 0.25 < nearest:
+                    continue  # something nearer hides it
             out.add(o.id)
         return out
 
@@ -641,6 +643,7 @@ class Navigator:
             self._cancel.clear()
             cancel = self._cancel
         self._forgiven = False
+        self._mark_clears = 0
         if self.grids is None:
             self._observe()
         assert self.grids is not None
@@ -736,6 +739,17 @@ class Navigator:
                 relaxed = True
                 reach = self.local.reach_field(self.grids, pose, relaxed=True)
                 continue
+            if (
+                target is None
+                and self._mark_clears < s.max_mark_clears
+                and self.grids.clear_blocked()
+            ):
+                # boxed in by collision marks (bumps at a narrow doorway): clear them and try
+                # again; vision's obstacles stay, and fresh bumps mark afresh
+                self._mark_clears += 1
+                relaxed = False
+                reach = self.local.reach_field(self.grids, pose, include=include)
+                continue
             if target is None:
                 # nothing to go to: look around once (12 x 30 deg) before giving up
                 if self._scan_turns < 12:
@@ -782,6 +796,11 @@ class Navigator:
                         reach = self.local.reach_field(
                             self.grids, pose, relaxed=True, include=include
                         )
+                        continue
+                    if self._mark_clears < s.max_mark_clears and self.grids.clear_blocked():
+                        self._mark_clears += 1
+                        relaxed = False
+                        reach = self.local.reach_field(self.grids, pose, include=include)
                         continue
                     return None, target, target.mode.value
                 self.planner.ban(target.key, "unreachable")

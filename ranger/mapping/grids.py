@@ -257,6 +257,16 @@ class OccupancyGrids:
             self.blocked[row, col] = True
             self.version += 1
 
+    def clear_blocked(self) -> int:
+        """Forget the collision marks (the vision-made obstacle map stays); returns how many
+        there were. A mark sits where the body's front would have been, not where the
+        contact was, so marks left by brushing a door jamb can close the doorway itself."""
+        n = int(self.blocked.sum())
+        if n:
+            self.blocked[:] = False
+            self.version += 1
+        return n
+
     def frontiers(self, use_prior: bool = True) -> list[Frontier]:
         """Clusters of explored free cells that touch unexplored cells; with use_prior, what
         a prior map observed counts as explored."""
