@@ -17,7 +17,9 @@ class LocalPlannerConfig:
     """radius_m: body radius used to inflate obstacles (plus inflation_margin_m);
     subgoal_m: how far along the path the sub-goal is taken; turn_tolerance_deg: heading
     error above which the robot turns instead of moving; crop_margin_m: planning window
-    beyond the explored area; reached_m: travel distance at which the goal counts as reached."""
+    beyond the explored area; reached_m: travel distance at which the goal counts as reached;
+    forward_step_m: the length of one move_forward (the sub-goal and the step itself must be
+    in straight-line sight over traversible cells, so that a turn is not cut at a corner)."""
 
     radius_m: float = 0.18
     inflation_margin_m: float = 0.03
@@ -28,6 +30,7 @@ class LocalPlannerConfig:
     escape_radius_m: float = 0.35
     escape_clearance_m: float = 0.08
     relaxed_radius_m: float = 0.15
+    forward_step_m: float = 0.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,6 +88,18 @@ def descend(field: np.ndarray, start: tuple[int, int]) -> list[tuple[int, int]]:
         r, c = nxt
         path.append(nxt)
     return path
+
+
+def line_free(free: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
+    """Whether every cell on the straight segment from cell a to cell b (row, col) is free
+    (cells outside the grid are not)."""
+    n = 2 * max(abs(b[0] - a[0]), abs(b[1] - a[1])) + 1
+    rr = np.rint(np.linspace(a[0], b[0], n)).astype(int)
+    cc = np.rint(np.linspace(a[1], b[1], n)).astype(int)
+    h, w = free.shape
+    if rr.min() < 0 or cc.min() < 0 or rr.max() >= h or cc.max() >= w:
+        return False
+    return bool(free[rr, cc].all())
 
 
 def turn_toward(pose: Pose2D, x_m: float, y_m: float, tolerance_rad: float) -> Action | None:
@@ -187,12 +202,28 @@ class FMMPlanner:
         dist = float(reach[gr, gc])
         if dist <= self.config.reached_m:
             return LocalPlan(None, dist, True, None)
+        c = self.config
         path = descend(reach, (gr, gc))
-        sub = path[0]
+        free = np.isfinite(reach)
+        here = grids.to_cell(pose.x_m, pose.y_m)
+        # the sub-goal: subgoal_m along the path, or the farthest path cell before that in
+        # straight sight (heading for a point round a corner cuts the corner)
+        sub = path[-1]
         for cell in reversed(path):
-            if reach[cell] >= self.config.subgoal_m:
-                sub = cell
+            if not line_free(free, here, cell):
+                break
+            sub = cell
+            if reach[cell] >= c.subgoal_m:
                 break
         sx, sy = grids.to_world(*sub)
-        turn = turn_toward(pose, sx, sy, math.radians(self.config.turn_tolerance_deg))
+        turn = turn_toward(pose, sx, sy, math.radians(c.turn_tolerance_deg))
+        if turn is None:
+            step = grids.to_cell(
+                pose.x_m + c.forward_step_m * math.cos(pose.yaw_rad),
+                pose.y_m + c.forward_step_m * math.sin(pose.yaw_rad),
+            )
+            if not line_free(free, here, step):
+                # within tolerance, but the step itself would clip an obstacle: face the
+                # sub-goal squarely first
+                turn = turn_toward(pose, sx, sy, math.radians(5.0))
         return LocalPlan(turn or Action.MOVE_FORWARD, dist, False, (sx, sy))
