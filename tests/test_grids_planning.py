@@ -143,10 +143,23 @@ def test_priority_and_blacklist() -> None:
     assert "object:1" not in planner.blacklist
     assert t is not None and t.mode == Mode.GOAL and t.object_id == 1
     # a target that stays unreached past the budget is blacklisted
-    planner = HierarchicalPlanner(PlannerConfig(budget_steps=5))
+    planner = HierarchicalPlanner(PlannerConfig(budget_steps=5, budget_steps_per_m=0.0))
     first = planner.select(_ctx(g, []))
     assert first is not None
     for _ in range(6):
+        planner.select(_ctx(g, []))
+    assert planner.blacklist.get(first.key) == "unreached within the step budget"
+    # the budget grows with the path when chosen (a far goal a video showed needs longer)
+    planner = HierarchicalPlanner(PlannerConfig(budget_steps=5, budget_steps_per_m=6.0))
+    ctx = _ctx(g, [])
+    first = planner.select(ctx)
+    assert first is not None
+    d0 = float(ctx.reach[first.goal_mask].min())
+    assert d0 > 1.0
+    for _ in range(6):
+        planner.select(_ctx(g, []))
+    assert first.key not in planner.blacklist
+    for _ in range(int(6.0 * d0)):
         planner.select(_ctx(g, []))
     assert planner.blacklist.get(first.key) == "unreached within the step budget"
 

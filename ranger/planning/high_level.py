@@ -5,7 +5,8 @@ Candidates are the mapped objects and the frontiers, in priority:
 2. a matching object below sigma_obj is a temporary waypoint, approached to look closer;
 3. otherwise the reachable frontier with the best score, value - distance_weight * meters.
 Every candidate must be reachable on the obstacle map. The blacklist holds targets that
-stayed unreached for `budget_steps` and objects that failed verification: seen tau_obs
+stayed unreached for their step budget (`budget_steps` plus `budget_steps_per_m` per meter
+of the path when chosen) and objects that failed verification: seen tau_obs
 times without being detected, more often missed than detected.
 
 The nearest-frontier ablation keeps rule 1 (go to a confident match) and replaces rules
@@ -49,12 +50,14 @@ class PlannerConfig:
     observations before a candidate can be rejected as a false positive; match_margin /
     match_min: an object matches the goal when its similarity to the goal is within
     match_margin of the best vocabulary match and at least match_min; approach_m: stop
-    distance from the object's points; budget_steps: steps before an unreached target is
-    blacklisted; distance_weight: value lost per meter of travel; hysteresis: score margin a
+    distance from the object's points; budget_steps (+ budget_steps_per_m per meter of path
+    when it is chosen): steps before an unreached target is blacklisted (a goal 10 m away
+    that a video showed needs more than one a room away); distance_weight: value lost per meter of travel; hysteresis: score margin a
     new frontier needs to replace the current one; frontier_visited_m: frontiers this close
     to the robot are being explored already; stall_steps: steps without getting 0.25 m
     closer before a target is given up; ban_radius_m: frontiers this close to a banned one
-    are banned too."""
+    are banned too; retry_near_m: an object given up for want of progress is tried again
+    when it is detected within this path distance."""
 
     sigma_obj: float = 0.7
     tau_obs: int = 4
@@ -62,6 +65,8 @@ class PlannerConfig:
     match_min: float = 0.45
     approach_m: float = 0.8
     budget_steps: int = 80
+    budget_steps_per_m: float = 6.0
+    retry_near_m: float = 1.5
     distance_weight: float = 0.04
     hysteresis: float = 0.25
     frontier_choice: FrontierChoice = FrontierChoice.VALUE
@@ -108,8 +113,34 @@ def approach_mask(grids: OccupancyGrids, points: np.ndarray, approach_m: float) 
     c0, c1 = max(int(cols[ok].min()) - pad, 0), min(int(cols[ok].max()) + pad + 1, grids.shape[1])
     sub = 1 - m[r0:r1, c0:c1]
     d = cv2.distanceTransform(sub.astype(np.uint8), cv2.DIST_L2, 5) * grids.config.resolution_m
+    near = (d <= approach_m) & (sub > 0)
+    # the object's own cells (and a cell round them) do not hide it
+    own = cv2.dilate(m[r0:r1, c0:c1], np.ones((5, 5), np.uint8)) > 0
+    sight = in_sight(grids.obstacle[r0:r1, c0:c1] & ~own, near, np.argwhere(m[r0:r1, c0:c1]))
     out = np.zeros(grids.shape, dtype=bool)
-    out[r0:r1, c0:c1] = (d <= approach_m) & (sub > 0)
+    # standing behind a wall 0.8 m from it neither verifies nor reaches it; only when no
+    # cell in reach of it sees it (a map still thin there) do all cells in reach count
+    out[r0:r1, c0:c1] = sight if sight.any() else near
+    return out
+
+
+def in_sight(obstacle: np.ndarray, cells: np.ndarray, target_cells: np.ndarray) -> np.ndarray:
+    """The cells of the mask `cells` with a straight line of free (not obstacle) cells to the
+    centre of target_cells ((row, col) rows); the lines are sampled every half cell."""
+    rows, cols = np.nonzero(cells)
+    out = np.zeros(cells.shape, dtype=bool)
+    if len(rows) == 0 or len(target_cells) == 0:
+        return out
+    tr, tc = target_cells.mean(axis=0)
+    n = int(2 * max(np.abs(rows - tr).max(), np.abs(cols - tc).max())) + 2
+    t = np.linspace(0.0, 1.0, n)[None, :]
+    rr = np.rint(rows[:, None] + t * (tr - rows[:, None])).astype(int)
+    cc = np.rint(cols[:, None] + t * (tc - cols[:, None])).astype(int)
+    h, w = obstacle.shape
+    inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+    hit = np.zeros(rr.shape, dtype=bool)
+    hit[inside] = obstacle[rr[inside], cc[inside]]
+    out[rows, cols] = ~hit.any(axis=1)
     return out
 
 
@@ -158,6 +189,7 @@ class HierarchicalPlanner:
     blacklist: dict[str, str] = field(default_factory=dict)
     _current: Target | None = None
     _since: int = 0
+    _budget: float = math.inf
     _best_distance: float = math.inf
     _last_progress: int = 0
     _banned_xy: list[tuple[float, float]] = field(default_factory=list)
@@ -167,6 +199,7 @@ class HierarchicalPlanner:
         self._banned_xy.clear()
         self._current = None
         self._since = 0
+        self._budget = math.inf
         self._best_distance = math.inf
         self._last_progress = 0
 
@@ -220,7 +253,7 @@ class HierarchicalPlanner:
             )
             if d < self._best_distance - 0.25:
                 self._best_distance, self._last_progress = d, self._since
-            if self._since > c.budget_steps:
+            if self._since > self._budget:
                 self.ban(self._current.key, "unreached within the step budget")
             elif self._since - self._last_progress > c.stall_steps:
                 self.ban(self._current.key, "no progress")
@@ -235,6 +268,12 @@ class HierarchicalPlanner:
                 # the detector missed it for a while (far, cut off, occluded) and has since
                 # seen it more often than not: the evidence reversed, so does the ban
                 del self.blacklist[key]
+            elif self.blacklist.get(key) in _RETRIABLE and o.last_step == ctx.step:
+                # given up for the way there, and now detected close by (the robot came
+                # another way): worth going to after all
+                t = self._object_target(o, Mode.GOAL, ctx)
+                if t is not None and float(ctx.reach[t.goal_mask].min()) <= c.retry_near_m:
+                    del self.blacklist[key]
         candidates = [
             o
             for o in ctx.objects
@@ -251,6 +290,11 @@ class HierarchicalPlanner:
         if pick is None or self._current is None or pick.key != self._current.key:
             self._since = 0
             self._best_distance, self._last_progress = math.inf, 0
+            d0 = ctx.reach[pick.goal_mask] if pick is not None else np.empty(0)
+            d0 = d0[np.isfinite(d0)]
+            self._budget = c.budget_steps + c.budget_steps_per_m * (
+                float(d0.min()) if d0.size else 0.0
+            )
         self._current = pick
         return pick
 
