@@ -25,7 +25,13 @@ from ranger.geometry.base import (
     PointMap,
 )
 from ranger.mapping.grids import GridConfig, OccupancyGrids
-from ranger.mapping.object_map import MappedObject, ObjectMap, ObjectMapConfig, ObjectObservation
+from ranger.mapping.object_map import (
+    MappedObject,
+    ObjectMap,
+    ObjectMapConfig,
+    ObjectObservation,
+    objects_in_view,
+)
 from ranger.mapping.value_map import ValueMap
 from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
 from ranger.perception.base import BatchDetector, Detection, Detector, Embedder, Segmenter
@@ -484,37 +490,9 @@ class Navigator:
         return done
 
     def _objects_in_view(self, geo: GeometryEstimate) -> set[int]:
-        """Objects whose centre projects into the image, in front, within 4 m, unoccluded:
-        the depth seen at the centre's pixel is not well in front of the object's nearest
-        point (a wall between the robot and an object only a video showed hides it)."""
-        pm = geo.point_map
-        if pm is None:
+        if geo.point_map is None:
             return set()
-        T_cam_world = np.linalg.inv(geo.T_world_cam)
-        intr = self.intrinsics
-        out = set()
-        s = pm.stride
-        h, w = pm.confidence.shape
-        for o in self.objects:
-            pc = T_cam_world[:3, :3] @ o.center + T_cam_world[:3, 3]
-            if not 0.3 < pc[2] < 4.0:
-                continue
-            u = intr.fx * pc[0] / pc[2] + intr.cx
-            v = intr.fy * pc[1] / pc[2] + intr.cy
-            if not (
-                0.1 * intr.width <= u < 0.9 * intr.width
-                and 0.1 * intr.height <= v < 0.9 * intr.height
-            ):
-                continue
-            r, c = min(int(v / s), h - 1), min(int(u / s), w - 1)
-            if pm.confidence[r, c] >= CONFIDENCE_THRESHOLD:
-                z = o.points @ T_cam_world[2, :3] + T_cam_world[2, 3]
-                front = z[z > 0.1]
-                nearest = float(front.min()) if front.size else float(pc[2])
-                if pm.points_cam[r, c, 2] + 0.25 < nearest:
-                    continue  # something nearer hides it
-            out.add(o.id)
-        return out
+        return objects_in_view(self.objects, geo.point_map, geo.T_world_cam, self.intrinsics)
 
     # -- planning ----------------------------------------------------------------------------
     def _context(

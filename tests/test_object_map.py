@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 
+from ranger.camera import CameraIntrinsics
+from ranger.geometry.base import PointMap
 from ranger.mapping.object_map import (
+    MappedObject,
     ObjectMap,
     ObjectMapConfig,
     ObjectObservation,
     geometric_overlap,
+    objects_in_view,
     voxel_downsample,
 )
 
@@ -89,3 +95,32 @@ def test_tiny_observations_are_ignored() -> None:
     m = ObjectMap(ObjectMapConfig(min_points=8))
     assert m.update([ObjectObservation("plant", 0.9, np.zeros((3, 3)), _feat(0))], 0) == [-1]
     assert len(m) == 0
+
+
+def _wall_view(depth_m: float) -> tuple[PointMap, CameraIntrinsics]:
+    """A frontal plane at depth_m filling a 64 x 48 camera (camera frame: z forward)."""
+    intr = CameraIntrinsics.from_hfov(64, 48, 90.0)
+    v, u = np.mgrid[0:48, 0:64].astype(np.float32)
+    z = np.full((48, 64), depth_m, np.float32)
+    pts = np.stack([(u - intr.cx) / intr.fx * z, (v - intr.cy) / intr.fy * z, z], -1)
+    return PointMap(pts, np.full((48, 64), 5.0, np.float32), 1), intr
+
+
+def test_objects_behind_a_wall_are_not_in_view() -> None:
+    """Regression: an object 0.9 m away behind a wall 0.5 m away counted as in view (the
+    test compared the wall with the object's centre less its size), so an object only a video
+    showed was rejected for not being detected through the wall."""
+    pm, intr = _wall_view(0.5)
+    T_world_cam = np.eye(4)
+
+    def obj(oid: int, z0: float, size: float) -> MappedObject:
+        g = np.linspace(-size / 2, size / 2, 5)
+        pts = np.array([[x, y, z0 + d] for x in g for y in g for d in (0.0, size)])
+        return MappedObject(oid, pts, np.array([1.0, 0.0]), 0.9, Counter({"plant": 1}))
+
+    behind = obj(0, 0.9, 0.4)  # nearest point 0.9 m, centre 1.1 m: hidden by the wall
+    on_wall = obj(1, 0.35, 0.1)  # in front of the wall
+    assert objects_in_view([behind, on_wall], pm, T_world_cam, intr) == {1}
+    # no wall in the way (far background): both in view
+    far, _ = _wall_view(3.0)
+    assert objects_in_view([behind, on_wall], far, T_world_cam, intr) == {0, 1}

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ranger.camera import CameraIntrinsics
+from ranger.geometry.base import CONFIDENCE_THRESHOLD, PointMap
 from ranger.perception.base import normalize
 
 
@@ -232,3 +234,43 @@ class ObjectMap:
             o.n_in_view += 1
             if oid not in detected:
                 o.n_missed += 1
+
+
+def objects_in_view(
+    objects: Iterable[MappedObject],
+    point_map: PointMap,
+    T_world_cam: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    max_range_m: float = 4.0,
+    hidden_margin_m: float = 0.25,
+) -> set[int]:
+    """Ids of the objects whose centre projects into the image (10% border excluded), in
+    front within max_range_m, and unoccluded: the depth seen at the centre's pixel is not
+    more than hidden_margin_m in front of the object's nearest point. (Comparing with the
+    centre instead let a wall between the robot and an object count as a view of it, so an
+    object only a video showed was rejected for not being detected through the wall.)"""
+    T_cam_world = np.linalg.inv(T_world_cam)
+    R, t = T_cam_world[:3, :3], T_cam_world[:3, 3]
+    intr = intrinsics
+    s = point_map.stride
+    h, w = point_map.confidence.shape
+    out = set()
+    for o in objects:
+        pc = R @ o.center + t
+        if not 0.3 < pc[2] < max_range_m:
+            continue
+        u = intr.fx * pc[0] / pc[2] + intr.cx
+        v = intr.fy * pc[1] / pc[2] + intr.cy
+        if not (
+            0.1 * intr.width <= u < 0.9 * intr.width and 0.1 * intr.height <= v < 0.9 * intr.height
+        ):
+            continue
+        r, c = min(int(v / s), h - 1), min(int(u / s), w - 1)
+        if point_map.confidence[r, c] >= CONFIDENCE_THRESHOLD:
+            z = o.points @ R[2] + t[2]
+            front = z[z > 0.1]
+            nearest = float(front.min()) if front.size else float(pc[2])
+            if point_map.points_cam[r, c, 2] + hidden_margin_m < nearest:
+                continue  # something nearer hides it
+        out.add(o.id)
+    return out
