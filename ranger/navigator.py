@@ -832,7 +832,11 @@ class Navigator:
             o = self.objects.get(fixed)
             if o is None:
                 return None
-            return object_target(self.grids, o, Mode.NAVIGATE, self.config.planner.approach_m)
+            lc = self.config.local
+            standable = self.grids.clearance_m() > lc.radius_m + lc.inflation_margin_m
+            return object_target(
+                self.grids, o, Mode.NAVIGATE, self.config.planner.approach_m, standable
+            )
         return None
 
     def mapped_objects(self) -> Sequence[ObjectSummary]:

@@ -14,12 +14,13 @@ from ranger.mapping.grids import GridConfig, OccupancyGrids
 from ranger.mapping.object_map import MappedObject
 from ranger.mapping.value_map import ValueMap
 from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
-from ranger.planning.fmm import FMMPlanner, Pose2D
+from ranger.planning.fmm import FMMPlanner, Pose2D, line_free
 from ranger.planning.high_level import (
     HierarchicalPlanner,
     Mode,
     PlanContext,
     PlannerConfig,
+    approach_mask,
     disk_mask,
     frontier_value,
 )
@@ -277,3 +278,83 @@ def test_frontier_value_looks_further_before_using_the_prior() -> None:
     v[50, 52] = np.nan
     assert frontier_value(v, (50, 50), prior=0.3) == pytest.approx(0.45)
     assert frontier_value(np.full((100, 100), np.nan, np.float32), (50, 50), 0.3) == 0.3
+
+
+def _wall(g: OccupancyGrids, x_m: float, y0_m: float, y1_m: float) -> None:
+    """An interior wall along x = x_m from y0_m to y1_m."""
+    r0, c = g.to_cell(x_m, y0_m)
+    r1, _ = g.to_cell(x_m, y1_m)
+    g.obstacle_hits[r0 : r1 + 1, c] = 5
+    g.version += 1
+
+
+def test_subgoal_in_sight_round_a_corner() -> None:
+    """Regression: the sub-goal 0.5 m along the path lay round a wall's end, the robot
+    faced it and its step cut the corner (a bump, then a mark that closed the doorway)."""
+    g = _grids()
+    _room(g)
+    _wall(g, 0.0, -1.5, 0.3)
+    fmm = FMMPlanner()
+    pose = Pose2D(-0.3, 0.2, math.pi / 2)
+    plan = fmm.plan(g, disk_mask(g, (0.5, -0.8), 0.1), pose)
+    assert plan.action is not None and plan.subgoal_xy is not None
+    reach = fmm.reach_field(g, pose)
+    assert line_free(np.isfinite(reach), g.to_cell(-0.3, 0.2), g.to_cell(*plan.subgoal_xy))
+    # facing straight at the wall's end, within the turn tolerance: the step would clip it,
+    # so the robot turns first
+    at_tip = math.atan2(0.3 - 0.2, 0.0 + 0.3)
+    assert fmm.plan(g, disk_mask(g, (0.5, -0.8), 0.1), Pose2D(-0.3, 0.2, at_tip)).action in (
+        Action.TURN_LEFT,
+        Action.TURN_RIGHT,
+    )
+
+
+def test_approach_cells_see_the_object() -> None:
+    """Regression: the robot stopped 0.8 m from an object on the other side of a wall, where
+    it could neither verify nor reach it."""
+    g = _grids()
+    _room(g)
+    _wall(g, 0.0, -1.5, 1.0)
+    pts = np.array([[0.4, 0.0, 0.4], [0.45, 0.0, 0.4]])
+    m = approach_mask(g, pts, 0.8)
+    xy = g.cells_to_world(np.argwhere(m))
+    assert len(xy) > 50 and (xy[:, 0] > 0.0).all()
+    # inside a cluttered block, no standable cell sees it: all cells in reach count
+    r0, c0 = g.to_cell(0.0, -0.6)
+    r1, c1 = g.to_cell(1.0, 0.6)
+    rows, cols = g.cells_of(pts)[:2]
+    g.obstacle_hits[r0 : r1 + 1, c0 : c1 + 1] = 5
+    g.obstacle_hits[rows, cols] = 5
+    g.version += 1
+    standable = g.clearance_m() > 0.21
+    boxed = approach_mask(g, pts, 0.8, standable)
+    assert boxed[g.to_cell(-0.3, 0.0)] and standable[g.to_cell(-0.3, 0.0)]
+
+
+def test_object_given_up_is_retried_when_seen_close() -> None:
+    g = _grids()
+    _room(g)
+    goal_feat = np.array([1.0, 0.0], np.float32)
+    near = _object(np.array([[0.6, 0.0, 0.4], [0.65, 0.0, 0.4]]), goal_feat, 0.9, oid=1)
+    planner = HierarchicalPlanner(PlannerConfig())
+    planner.ban("object:1", "no progress")
+    near.last_step = 3  # detected at an earlier step: the ban stays
+    assert planner.select(_ctx(g, [near], step=5)) is None  # (a closed room: nothing else)
+    assert "object:1" in planner.blacklist
+    near.last_step = 5  # detected now, close by: tried again
+    t = planner.select(_ctx(g, [near], step=5))
+    assert t is not None and t.object_id == 1 and "object:1" not in planner.blacklist
+
+
+def test_clearing_collision_marks_reopens_a_doorway() -> None:
+    g = _grids()
+    _room(g, door=True)
+    r, c = g.to_cell(1.5, 0.0)
+    g.blocked[r - 10 : r + 10, c] = True  # bumps marked all along the door
+    g.version += 1
+    fmm = FMMPlanner()
+    outside = disk_mask(g, (2.2, 0.0), 0.1)
+    assert fmm.plan(g, outside, Pose2D(0.0, 0.0, 0.0)).action is None
+    assert g.clear_blocked() == 20 and not g.blocked.any()
+    assert fmm.plan(g, outside, Pose2D(0.0, 0.0, 0.0)).action == Action.MOVE_FORWARD
+    assert g.clear_blocked() == 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import cv2
 import numpy as np
 import pytest
 
@@ -137,6 +138,20 @@ def test_go_to_point_and_object(world: SimWorld, text: MiniLMTextEncoder) -> Non
     with pytest.raises(ValueError, match="must not be empty"):
         nav.find("  ")
     x, y = start.x_m, start.y_m
+    # regression: collision marks ringing the robot (bumps at a narrow doorway) closed every
+    # way out and ended the call; boxed in, the robot clears them and goes on
+    g, p = nav.grids, nav.pose
+    assert g is not None and p is not None
+    reach = nav.local.reach_field(g, p)
+    away = g.to_world(*np.unravel_index(np.argmin(np.abs(reach - 1.5)), g.shape))
+    r, c = g.to_cell(p.x_m, p.y_m)
+    ring = np.zeros(g.shape, np.uint8)
+    cv2.circle(ring, (c, r), 7, 1, 1)
+    g.blocked |= ring.astype(bool)
+    g.visited &= ~ring.astype(bool)  # marks where the robot has never been
+    g.version += 1
+    assert nav.go_to(away, 150).reason == StopReason.REACHED
+    assert not g.blocked[ring.astype(bool)].all()
     back = nav.go_to((x, y), 150)
     assert back.reason == StopReason.REACHED
     st = env.privileged.state

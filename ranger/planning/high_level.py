@@ -101,8 +101,16 @@ class PlanContext:
     step: int
 
 
-def approach_mask(grids: OccupancyGrids, points: np.ndarray, approach_m: float) -> np.ndarray:
-    """Cells within approach_m (2D) of an object's points."""
+def approach_mask(
+    grids: OccupancyGrids,
+    points: np.ndarray,
+    approach_m: float,
+    standable: np.ndarray | None = None,
+) -> np.ndarray:
+    """Cells within approach_m (2D) of an object's points, from which a straight line of
+    free cells reaches it; with standable (cells the robot can stand on, e.g. reachable
+    ones), only those count. When no such cell sees it (a map still thin there), all cells
+    within approach_m do."""
     rows, cols, ok = grids.cells_of(points)
     m = np.zeros(grids.shape, dtype=np.uint8)
     m[rows[ok], cols[ok]] = 1
@@ -116,7 +124,8 @@ def approach_mask(grids: OccupancyGrids, points: np.ndarray, approach_m: float) 
     near = (d <= approach_m) & (sub > 0)
     # the object's own cells (and a cell round them) do not hide it
     own = cv2.dilate(m[r0:r1, c0:c1], np.ones((5, 5), np.uint8)) > 0
-    sight = in_sight(grids.obstacle[r0:r1, c0:c1] & ~own, near, np.argwhere(m[r0:r1, c0:c1]))
+    stand = near if standable is None else near & standable[r0:r1, c0:c1]
+    sight = in_sight(grids.obstacle[r0:r1, c0:c1] & ~own, stand, np.argwhere(m[r0:r1, c0:c1]))
     out = np.zeros(grids.shape, dtype=bool)
     # standing behind a wall 0.8 m from it neither verifies nor reaches it; only when no
     # cell in reach of it sees it (a map still thin there) do all cells in reach count
@@ -144,13 +153,20 @@ def in_sight(obstacle: np.ndarray, cells: np.ndarray, target_cells: np.ndarray) 
     return out
 
 
-def object_target(grids: OccupancyGrids, o: MappedObject, mode: Mode, approach_m: float) -> Target:
-    """Approach an object: the cells within approach_m of its points, facing its centre."""
+def object_target(
+    grids: OccupancyGrids,
+    o: MappedObject,
+    mode: Mode,
+    approach_m: float,
+    standable: np.ndarray | None = None,
+) -> Target:
+    """Approach an object: the cells within approach_m of its points that see it (see
+    approach_mask), facing its centre."""
     c = o.center
     return Target(
         mode,
         f"object:{o.id}",
-        approach_mask(grids, o.points, approach_m),
+        approach_mask(grids, o.points, approach_m, standable),
         (float(c[0]), float(c[1])),
         o.id,
         float(o.confidence),
@@ -235,7 +251,7 @@ class HierarchicalPlanner:
             self._current = None
 
     def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
-        t = object_target(ctx.grids, o, mode, self.config.approach_m)
+        t = object_target(ctx.grids, o, mode, self.config.approach_m, np.isfinite(ctx.reach))
         d = ctx.reach[t.goal_mask]
         if d.size == 0 or not np.isfinite(d).any():
             return None
