@@ -73,7 +73,7 @@ class NavigatorSettings:
     random_policy: bool = False
     random_stop_probability: float = 0.01
     initial_scan_turns: int = 11
-    parallax_moves: int = 6
+    parallax_moves: int = 12
     parallax_area_m2: float = 1.5
     mask_depth_band: float | None = None
     max_mark_clears: int = 3
@@ -262,6 +262,7 @@ class Navigator:
         self._blocked_in_row = 0
         self._scan_turns = 0
         self._parallax_moves = 0
+        self._parallax_turns = 0
         self._forgiven = False
         self._mark_clears = 0
         self._env_ms = 0.0
@@ -738,10 +739,13 @@ class Navigator:
                     and self.grids.explored_area_m2() < s.parallax_area_m2
                 ):
                     # still nothing mapped (an RGB-only start: turning in place gives no
-                    # depth): step forward for a baseline, turning away when blocked
-                    self._parallax_moves += 1
-                    if self._blocked_in_row:
+                    # depth): step forward for a baseline; when blocked, turn 90 degrees
+                    # away and try again (turning on and on gave no baseline either)
+                    if self._blocked_in_row and self._parallax_turns < 3:
+                        self._parallax_turns += 1
                         return Action.TURN_LEFT, None, "parallax"
+                    self._parallax_turns = 0
+                    self._parallax_moves += 1
                     return Action.MOVE_FORWARD, None, "parallax"
                 # frontiers given up earlier (bumps, no progress) get one more chance
                 if goal_emb is not None and not self._forgiven and self.planner.forgive_frontiers():

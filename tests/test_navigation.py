@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 import cv2
 import numpy as np
 import pytest
 
 from ranger.envs.base import Action
+from ranger.envs.sim.agent import AgentState
 from ranger.envs.sim.config import CameraConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.views import look_at_object
@@ -25,7 +27,7 @@ from ranger.perception.sim_sensor import (
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import PRESETS, GeometryKind, Preset, build_sim_navigator, get_preset
 from ranger.viz.maps import MAX_SIDE_PX, render_nav_map, render_value_map
-from tests.helpers import easy_start
+from tests.helpers import box_room_scene, easy_start
 
 
 @pytest.fixture(scope="module")
@@ -190,3 +192,28 @@ def test_eval_runner_report_fields() -> None:
     assert "privileged" in format_table([rep])
     with pytest.raises(ValueError, match="unknown preset"):
         run_eval(EvalConfig("nope"))
+
+
+def test_parallax_moves_turn_away_from_a_wall(text: MiniLMTextEncoder) -> None:
+    """Regression: with nothing mapped (an RGB-only start) the robot steps forward for a
+    baseline; facing a wall, it turned left on every remaining parallax move and then gave up
+    (not_found after 18 steps). Now it turns 90 degrees away and steps again."""
+    # a 1.2 m room: whichever way the look-around leaves it facing, a wall is a step or two away
+    world = SimWorld(box_room_scene((1.2, 1.2, 2.5)), SimConfig(camera=CameraConfig(160, 120)))
+    env = SimEnv(world, seed=0)
+    env.reset(AgentState(0.6, 0.6, 0.0))
+    preset = get_preset("privileged")
+    settings = replace(preset.navigator.settings, parallax_area_m2=1e6)  # as if nothing mapped
+    nav = build_sim_navigator(
+        replace(preset, navigator=replace(preset.navigator, settings=settings)), env, text
+    )
+    acts: list[Action] = []
+    nav.subscribe(lambda e: acts.append(e.action) if e.mode == "parallax" else None)
+    nav.find("bed", 60)  # the closed room has nothing to go to: scan, then parallax moves
+    turns_in_row = max(
+        len(run) for run in "".join("t" if a == Action.TURN_LEFT else "f" for a in acts).split("f")
+    )
+    assert acts.count(Action.MOVE_FORWARD) == settings.parallax_moves
+    assert turns_in_row <= 3
+    st = env.privileged.state
+    assert math.hypot(st.x_m - 0.6, st.y_m - 0.6) > 0.15
