@@ -290,7 +290,9 @@ def _wall(g: OccupancyGrids, x_m: float, y0_m: float, y1_m: float) -> None:
 
 def test_subgoal_in_sight_round_a_corner() -> None:
     """Regression: the sub-goal 0.5 m along the path lay round a wall's end, the robot
-    faced it and its step cut the corner (a bump, then a mark that closed the doorway)."""
+    faced it and its step cut the corner (a bump, then a mark that closed the doorway). The
+    first version also turned when a step within the turn tolerance would clip an obstacle:
+    with 30-degree turns it swung between two headings that both clipped (20 steps lost)."""
     g = _grids()
     _room(g)
     _wall(g, 0.0, -1.5, 0.3)
@@ -300,13 +302,13 @@ def test_subgoal_in_sight_round_a_corner() -> None:
     assert plan.action is not None and plan.subgoal_xy is not None
     reach = fmm.reach_field(g, pose)
     assert line_free(np.isfinite(reach), g.to_cell(-0.3, 0.2), g.to_cell(*plan.subgoal_xy))
-    # facing straight at the wall's end, within the turn tolerance: the step would clip it,
-    # so the robot turns first
-    at_tip = math.atan2(0.3 - 0.2, 0.0 + 0.3)
-    assert fmm.plan(g, disk_mask(g, (0.5, -0.8), 0.1), Pose2D(-0.3, 0.2, at_tip)).action in (
-        Action.TURN_LEFT,
-        Action.TURN_RIGHT,
-    )
+    # within the turn tolerance of the sub-goal it steps, whichever side it is on
+    sx, sy = plan.subgoal_xy
+    to_sub = math.atan2(sy - 0.2, sx + 0.3)
+    for off in (-15.0, 15.0):
+        p2 = Pose2D(-0.3, 0.2, to_sub + math.radians(off))
+        again = fmm.plan(g, disk_mask(g, (0.5, -0.8), 0.1), p2)
+        assert again.action == Action.MOVE_FORWARD
 
 
 def test_approach_cells_see_the_object() -> None:

@@ -17,9 +17,9 @@ class LocalPlannerConfig:
     """radius_m: body radius used to inflate obstacles (plus inflation_margin_m);
     subgoal_m: how far along the path the sub-goal is taken; turn_tolerance_deg: heading
     error above which the robot turns instead of moving; crop_margin_m: planning window
-    beyond the explored area; reached_m: travel distance at which the goal counts as reached;
-    forward_step_m: the length of one move_forward (the sub-goal and the step itself must be
-    in straight-line sight over traversible cells, so that a turn is not cut at a corner)."""
+    beyond the explored area; reached_m: travel distance at which the goal counts as reached.
+    The sub-goal must be in straight-line sight over traversible cells, so that a turn is not
+    cut at a corner."""
 
     radius_m: float = 0.18
     inflation_margin_m: float = 0.03
@@ -30,7 +30,6 @@ class LocalPlannerConfig:
     escape_radius_m: float = 0.35
     escape_clearance_m: float = 0.08
     relaxed_radius_m: float = 0.15
-    forward_step_m: float = 0.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -217,13 +216,4 @@ class FMMPlanner:
                 break
         sx, sy = grids.to_world(*sub)
         turn = turn_toward(pose, sx, sy, math.radians(c.turn_tolerance_deg))
-        if turn is None:
-            step = grids.to_cell(
-                pose.x_m + c.forward_step_m * math.cos(pose.yaw_rad),
-                pose.y_m + c.forward_step_m * math.sin(pose.yaw_rad),
-            )
-            if not line_free(free, here, step):
-                # within tolerance, but the step itself would clip an obstacle: face the
-                # sub-goal squarely first
-                turn = turn_toward(pose, sx, sy, math.radians(5.0))
         return LocalPlan(turn or Action.MOVE_FORWARD, dist, False, (sx, sy))
