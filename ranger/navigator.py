@@ -718,14 +718,7 @@ class Navigator:
                 relaxed = True
                 reach = self.local.reach_field(self.grids, pose, relaxed=True)
                 continue
-            if (
-                target is None
-                and self._mark_clears < s.max_mark_clears
-                and self.grids.clear_blocked()
-            ):
-                # boxed in by collision marks (bumps at a narrow doorway): clear them and try
-                # again; vision's obstacles stay, and fresh bumps mark afresh
-                self._mark_clears += 1
+            if target is None and self._clear_marks():
                 relaxed = False
                 reach = self.local.reach_field(self.grids, pose, include=include)
                 continue
@@ -779,8 +772,7 @@ class Navigator:
                             self.grids, pose, relaxed=True, include=include
                         )
                         continue
-                    if self._mark_clears < s.max_mark_clears and self.grids.clear_blocked():
-                        self._mark_clears += 1
+                    if self._clear_marks():
                         relaxed = False
                         reach = self.local.reach_field(self.grids, pose, include=include)
                         continue
@@ -793,6 +785,18 @@ class Navigator:
                 return Action.LOOK_DOWN, target, target.mode.value
             return plan.action, target, target.mode.value
         return Action.TURN_LEFT, None, "recover"
+
+    def _clear_marks(self) -> bool:
+        """Recovery when boxed in by collision marks (bumps at a narrow doorway): clear them
+        (vision's obstacles stay; fresh bumps mark afresh), at most max_mark_clears times a
+        call; False when there were none or the clears are used up."""
+        assert self.grids is not None
+        if self._mark_clears >= self.config.settings.max_mark_clears:
+            return False
+        if not self.grids.clear_blocked():
+            return False
+        self._mark_clears += 1
+        return True
 
     def _arrived(self, pose: Pose2D, target: Target) -> Action | None:
         """At a target: face it, then stop (goal), look closer (verify) or move on (frontier)."""
