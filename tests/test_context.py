@@ -234,8 +234,17 @@ def test_merged_grids_and_objects_land_where_the_transform_puts_them() -> None:
     src.explored[src.to_cell(0.5, 0.5)] = True
     T = planar_transform(2.0, 1.0, math.pi / 2)  # src (1, 0) -> dst (2, 2)
     absorb_grids(dst, src, T)
-    ((row, col),) = np.argwhere(dst.obstacle_hits == 5)
+    ((row, col),) = np.argwhere(dst.prior_hits == 5)
     assert np.allclose(dst.to_world(row, col), (2.0, 2.0), atol=0.051)
+    assert dst.obstacle[row, col] and not dst.obstacle_hits.any()
+    # the robot sees the floor there itself (the chair was moved): no longer an obstacle,
+    # unless its own points hit it
+    dst.known_free[row - 2 : row + 3, col - 2 : col + 3] = True
+    dst.version += 1
+    assert not dst.obstacle[row, col]
+    dst.obstacle_hits[row, col] = dst.config.min_hits
+    dst.version += 1
+    assert dst.obstacle[row, col]
     ((row, col),) = np.argwhere(dst.prior_seen)
     assert np.allclose(dst.to_world(row, col), (1.5, 1.5), atol=0.051) and dst.has_prior
     assert not dst.explored.any()  # the robot's own explored map stays its own

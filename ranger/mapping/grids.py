@@ -61,6 +61,10 @@ class OccupancyGrids:
         self.visited = np.zeros(self.shape, dtype=bool)  # cells the robot's centre has been on
         # cells a prior map (a contextual video) observed: frontiers look past them first
         self.prior_seen = np.zeros(self.shape, dtype=bool)
+        # obstacle hits a prior map gave: what the robot itself sees as free floor overrides
+        # them (furniture moved since the video, depth noise in a monocular video map)
+        self.prior_hits = np.zeros(self.shape, dtype=np.int32)
+        self._seen_free: tuple[int, np.ndarray] | None = None
         self.has_prior = False
         self._last_cell: tuple[int, int] | None = None
         self.version = 0  # bumped on every change; caches key on it
@@ -121,7 +125,18 @@ class OccupancyGrids:
     # -- maps ----------------------------------------------------------------------------
     @property
     def obstacle(self) -> np.ndarray:
-        return (self.obstacle_hits >= self.config.min_hits) | self.blocked
+        """Cells hit min_hits times by the robot's own points, marked by a collision, or hit
+        min_hits times in a prior map and not seen free by the robot."""
+        k = self.config.min_hits
+        own = (self.obstacle_hits >= k) | self.blocked
+        if not self.has_prior:
+            return own
+        if self._seen_free is None or self._seen_free[0] != self.version:
+            # free well inside the robot's own fans: their edges touch the obstacles that
+            # ended them, which must not clear the video's hits on the same obstacle
+            inner = cv2.erode(self.known_free.astype(np.uint8), np.ones((5, 5), np.uint8))
+            self._seen_free = (self.version, inner.astype(bool))
+        return own | ((self.prior_hits >= k) & ~self._seen_free[1])
 
     @property
     def free(self) -> np.ndarray:
