@@ -840,10 +840,12 @@ class Navigator:
             o = self.objects.get(fixed)
             if o is None:
                 return None
-            lc = self.config.local
-            standable = self.grids.clearance_m() > lc.radius_m + lc.inflation_margin_m
             return object_target(
-                self.grids, o, Mode.NAVIGATE, self.config.planner.approach_m, standable
+                self.grids,
+                o,
+                Mode.NAVIGATE,
+                self.config.planner.approach_m,
+                self.local.standable(self.grids),
             )
         return None
 

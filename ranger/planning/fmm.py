@@ -115,12 +115,17 @@ class FMMPlanner:
     def __init__(self, config: LocalPlannerConfig | None = None) -> None:
         self.config = config or LocalPlannerConfig()
 
+    def standable(self, grids: OccupancyGrids) -> np.ndarray:
+        """Cells clear of the obstacles inflated by the body radius plus the margin."""
+        c = self.config
+        return grids.clearance_m() > c.radius_m + c.inflation_margin_m
+
     def traversible(self, grids: OccupancyGrids, pose: Pose2D, relaxed: bool = False) -> np.ndarray:
         """Where the robot's centre may go. relaxed: inflate by relaxed_radius_m instead (a
         fallback when nothing is reachable with the full inflation)."""
         c = self.config
         clear = grids.clearance_m()
-        trav = clear > (c.relaxed_radius_m if relaxed else c.radius_m + c.inflation_margin_m)
+        trav = clear > c.relaxed_radius_m if relaxed else self.standable(grids)
         trav |= grids.visited
         # the robot stands where it is: when the inflation says its own cell is blocked, let
         # it leave through nearby cells that are no closer to obstacles than it is now

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import StrEnum
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -99,6 +100,11 @@ class PlanContext:
     values: np.ndarray
     reach: np.ndarray  # travel distance (m) from the robot to every cell, inf if unreachable
     step: int
+
+    @cached_property
+    def reachable(self) -> np.ndarray:
+        """Cells the robot can reach (computed once per step, not per candidate object)."""
+        return np.isfinite(self.reach)
 
 
 def approach_mask(
@@ -251,7 +257,7 @@ class HierarchicalPlanner:
             self._current = None
 
     def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
-        t = object_target(ctx.grids, o, mode, self.config.approach_m, np.isfinite(ctx.reach))
+        t = object_target(ctx.grids, o, mode, self.config.approach_m, ctx.reachable)
         d = ctx.reach[t.goal_mask]
         if d.size == 0 or not np.isfinite(d).any():
             return None
