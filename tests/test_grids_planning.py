@@ -300,8 +300,12 @@ def test_subgoal_in_sight_round_a_corner() -> None:
     pose = Pose2D(-0.3, 0.2, math.pi / 2)
     plan = fmm.plan(g, disk_mask(g, (0.5, -0.8), 0.1), pose)
     assert plan.action is not None and plan.subgoal_xy is not None
-    reach = fmm.reach_field(g, pose)
-    assert line_free(np.isfinite(reach), g.to_cell(-0.3, 0.2), g.to_cell(*plan.subgoal_xy))
+    # the line to it keeps the body clear of the wall's end
+    clear = g.clearance_m() > fmm.config.radius_m
+    assert line_free(clear, g.to_cell(-0.3, 0.2), g.to_cell(*plan.subgoal_xy))
+    # and it is not a point beside the robot: the path hugs the inflated wall, and a sight
+    # test over the inflated cells alone gave a sub-goal 0.1 m away
+    assert math.dist((-0.3, 0.2), plan.subgoal_xy) >= 0.2
     # within the turn tolerance of the sub-goal it steps, whichever side it is on
     sx, sy = plan.subgoal_xy
     to_sub = math.atan2(sy - 0.2, sx + 0.3)
@@ -360,3 +364,30 @@ def test_clearing_collision_marks_reopens_a_doorway() -> None:
     assert g.clear_blocked() == 20 and not g.blocked.any()
     assert fmm.plan(g, outside, Pose2D(0.0, 0.0, 0.0)).action == Action.MOVE_FORWARD
     assert g.clear_blocked() == 0
+
+
+def test_subgoal_ahead_on_a_speckled_map() -> None:
+    """Regression: on a monocular map speckled with one-cell obstacles, the FMM path hugs
+    their inflated rims, and a sight test over the inflated cells cut the sub-goal to a cell
+    or two from the robot; its heading then swung between turns (rgb lost 10 of 50 standard
+    episodes to the step limit)."""
+    g = _grids()
+    _room(g)
+    rng = np.random.default_rng(3)
+    lo, hi = g.to_cell(-1.2, -1.2), g.to_cell(1.2, 1.2)
+    specks = rng.integers(lo[0], hi[0], size=(40, 2))
+    g.obstacle_hits[specks[:, 0], specks[:, 1]] = 5
+    g.version += 1
+    fmm = FMMPlanner()
+    goal = disk_mask(g, (1.1, 1.1), 0.1)
+    clear = fmm.standable(g)
+    near = []
+    for x in np.linspace(-1.1, 0.5, 9):
+        for y in np.linspace(-1.1, 0.5, 9):
+            if not clear[g.to_cell(x, y)]:
+                continue
+            plan = fmm.plan(g, goal, Pose2D(float(x), float(y), 0.0))
+            if plan.subgoal_xy is not None:
+                near.append(math.dist((x, y), plan.subgoal_xy))
+    assert len(near) >= 25
+    assert min(near) >= 0.2

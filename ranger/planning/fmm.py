@@ -18,12 +18,15 @@ class LocalPlannerConfig:
     subgoal_m: how far along the path the sub-goal is taken; turn_tolerance_deg: heading
     error above which the robot turns instead of moving; crop_margin_m: planning window
     beyond the explored area; reached_m: travel distance at which the goal counts as reached.
-    The sub-goal must be in straight-line sight over traversible cells, so that a turn is not
-    cut at a corner."""
+    Beyond subgoal_min_m along the path the sub-goal must be in straight-line sight over
+    traversible cells, so that a turn is not cut at a corner; closer than that a sub-goal
+    would give the heading no direction (a point a few centimetres away in a cluttered
+    monocular map swings the robot between turns)."""
 
     radius_m: float = 0.18
     inflation_margin_m: float = 0.03
     subgoal_m: float = 0.5
+    subgoal_min_m: float = 0.25
     turn_tolerance_deg: float = 18.0
     crop_margin_m: float = 1.5
     reached_m: float = 0.1
@@ -208,13 +211,17 @@ class FMMPlanner:
             return LocalPlan(None, dist, True, None)
         c = self.config
         path = descend(reach, (gr, gc))
-        free = np.isfinite(reach)
+        # in sight: no cell of the line brings the body into an obstacle. The path hugs the
+        # inflated obstacles (radius plus margin), so a line between two of its cells would
+        # otherwise cross that boundary on rasterising alone
+        free = np.isfinite(reach) | (grids.clearance_m() > c.radius_m)
         here = grids.to_cell(pose.x_m, pose.y_m)
         # the sub-goal: subgoal_m along the path, or the farthest path cell before that in
-        # straight sight (heading for a point round a corner cuts the corner)
+        # straight sight (heading for a point round a corner cuts the corner), but at least
+        # subgoal_min_m along it
         sub = path[-1]
         for cell in reversed(path):
-            if not line_free(free, here, cell):
+            if reach[cell] > c.subgoal_min_m and not line_free(free, here, cell):
                 break
             sub = cell
             if reach[cell] >= c.subgoal_m:
