@@ -369,8 +369,8 @@ def test_clearing_collision_marks_reopens_a_doorway() -> None:
 def test_subgoal_ahead_on_a_speckled_map() -> None:
     """Regression: on a monocular map speckled with one-cell obstacles, the FMM path hugs
     their inflated rims, and a sight test over the inflated cells cut the sub-goal to a cell
-    or two from the robot; its heading then swung between turns (rgb lost 10 of 50 standard
-    episodes to the step limit)."""
+    or two from the robot; its heading then swung between turns (four rgb episodes found in
+    47 to 93 steps before hit the step limit)."""
     g = _grids()
     _room(g)
     rng = np.random.default_rng(3)

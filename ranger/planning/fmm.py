@@ -18,10 +18,10 @@ class LocalPlannerConfig:
     subgoal_m: how far along the path the sub-goal is taken; turn_tolerance_deg: heading
     error above which the robot turns instead of moving; crop_margin_m: planning window
     beyond the explored area; reached_m: travel distance at which the goal counts as reached.
-    Beyond subgoal_min_m along the path the sub-goal must be in straight-line sight over
-    traversible cells, so that a turn is not cut at a corner; closer than that a sub-goal
-    would give the heading no direction (a point a few centimetres away in a cluttered
-    monocular map swings the robot between turns)."""
+    Beyond subgoal_min_m along the path the sub-goal must be in straight-line sight (no cell
+    of the line within radius_m of an obstacle), so that a turn is not cut at a corner;
+    closer than that a sub-goal would give the heading no direction (a point a few
+    centimetres away in a cluttered monocular map swings the robot between turns)."""
 
     radius_m: float = 0.18
     inflation_margin_m: float = 0.03
