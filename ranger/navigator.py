@@ -25,6 +25,7 @@ from ranger.geometry.base import (
     PointMap,
 )
 from ranger.mapping.grids import GridConfig, OccupancyGrids
+from ranger.mapping.ground_contact import GroundContactConfig, lift_by_ground_contact
 from ranger.mapping.object_map import (
     MappedObject,
     ObjectMap,
@@ -195,6 +196,7 @@ class NavigatorConfig:
     settings: NavigatorSettings = field(default_factory=NavigatorSettings)
     place: PlaceIndexConfig = field(default_factory=PlaceIndexConfig)
     attach: AttachConfig = field(default_factory=AttachConfig)
+    contact: GroundContactConfig = field(default_factory=GroundContactConfig)
 
 
 class Navigator:
@@ -382,24 +384,44 @@ class Navigator:
         dets: Sequence[Detection],
         point_map: PointMap | None,
         T_world_cam: np.ndarray,
+        floor_z_m: float | None = None,
     ) -> list[ObjectObservation]:
         """Masks and region embeddings of detections, lifted to world points through the
-        point map (frame may be smaller than the camera image: masks are resampled)."""
-        if not dets or point_map is None:
+        point map (frame may be smaller than the camera image: masks are resampled); with
+        the floor's height known and the ground-contact prior on, a detection with too
+        little trusted depth is stood on the floor instead (mapping/ground_contact.py)."""
+        contact = self.config.contact
+        by_contact = contact.enabled and floor_z_m is not None
+        if not dets or (point_map is None and not by_contact):
             return []
         masks = self.segmenter.segment(frame, dets, point_map)
         feats = self.embedder.embed_regions(frame, masks)
-        trusted = point_map.confidence >= CONFIDENCE_THRESHOLD
         band = self.config.settings.mask_depth_band
-        z = point_map.points_cam[..., 2]
         obs = []
         for d, m, f in zip(dets, masks, feats, strict=True):
-            ms = mask_on_grid(m, point_map, self.intrinsics) & trusted
-            if band is not None and ms.sum() >= 3:
-                # window-matched depth bleeds across object edges: keep the object's layer
-                med = float(np.median(z[ms]))
-                ms &= np.abs(z - med) <= max(0.25, band * med)
-            if ms.sum() < 3:
+            ms = np.zeros((1, 1), dtype=bool)
+            if point_map is not None:
+                z = point_map.points_cam[..., 2]
+                trusted = point_map.confidence >= CONFIDENCE_THRESHOLD
+                ms = mask_on_grid(m, point_map, self.intrinsics) & trusted
+                if band is not None and ms.sum() >= 3:
+                    # window-matched depth bleeds across object edges: keep the object's layer
+                    med = float(np.median(z[ms]))
+                    ms &= np.abs(z - med) <= max(0.25, band * med)
+            if ms.sum() < 3 or point_map is None:
+                if by_contact and floor_z_m is not None:
+                    g = lift_by_ground_contact(
+                        m,
+                        point_map.stride if point_map is not None else contact.stride_px,
+                        self.intrinsics,
+                        T_world_cam,
+                        floor_z_m,
+                        contact,
+                    )
+                    if g is not None:
+                        obs.append(
+                            ObjectObservation(d.label, d.score, g.points_world, f, g.range_m)
+                        )
                 continue
             obs.append(
                 ObjectObservation(d.label, d.score, point_map.world_points(T_world_cam, ms), f)
@@ -409,7 +431,7 @@ class Navigator:
     def _perceive(self, frame: Frame, geo: GeometryEstimate) -> None:
         prompt = self._prompt()
         dets = self.detector.detect(frame, prompt)
-        obs = self._observations(frame, dets, geo.point_map, geo.T_world_cam)
+        obs = self._observations(frame, dets, geo.point_map, geo.T_world_cam, geo.floor_z_m)
         ids = self.objects.update(obs, self.steps)
         self.objects.note_visibility(self._objects_in_view(geo), {i for i in ids if i >= 0})
         pm = geo.point_map
@@ -808,6 +830,15 @@ class Navigator:
         if turn is not None:
             return turn
         o = self.objects.get(target.object_id) if target.object_id is not None else None
+        far = (
+            o is not None
+            and o.contact_range_m is not None
+            and o.contact_range_m > self.config.contact.stop_range_m
+        )
+        if far and pose.pitch_rad > -0.1:
+            # a stand-in placed from afar; up close its floor contact is below the image,
+            # looking down shows it (and places the object from here)
+            return Action.LOOK_DOWN
         if target.mode == Mode.NAVIGATE or (
             target.mode == Mode.GOAL and (o is None or not o.unverified)
         ):

@@ -98,7 +98,8 @@ def _monocular(nav: NavigatorConfig) -> NavigatorConfig:
     depth sensor: a thicker floor band, more hits per obstacle cell, a shorter range (depth
     error grows with the square of the distance), a detection's points kept near its median
     depth, and objects (mapped from the near surface that monocular depth sees) approached
-    a bit closer."""
+    a bit closer; detections with too little trusted depth (turning in place gives none) are
+    placed by where they touch the floor."""
     return replace(
         nav,
         grid=replace(
@@ -110,6 +111,7 @@ def _monocular(nav: NavigatorConfig) -> NavigatorConfig:
         ),
         settings=replace(nav.settings, mask_depth_band=0.2),
         planner=replace(nav.planner, approach_m=0.6),
+        contact=replace(nav.contact, enabled=True),
     )
 
 

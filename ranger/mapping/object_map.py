@@ -7,6 +7,11 @@ point clouds (voxel overlap, see `geometric_overlap`). Below tau the detection f
 object; otherwise it is merged into the best match: points are concatenated and voxel
 down-sampled, the feature becomes the mean weighted by detection count, the confidence is
 the max over observations and the label the most frequent one.
+
+Observations placed by their floor contact (mapping/ground_contact.py, no depth) are
+stand-ins: they associate within a tolerance that grows with their range, a depth-backed
+view of the object replaces their points, a nearer stand-in replaces a farther one, and
+they never move a depth-backed object's points.
 """
 
 from __future__ import annotations
@@ -26,7 +31,8 @@ from ranger.perception.base import normalize
 class ObjectMapConfig:
     """Defaults: equal weights, tau 0.55 (same label + any overlap merges; same label far
     apart or different labels with little overlap do not), 5 cm storage voxels, 10 cm
-    overlap voxels."""
+    overlap voxels; contact_tolerance: a ground-contact stand-in overlaps within this
+    fraction of its range."""
 
     w_vis: float = 0.5
     w_geo: float = 0.5
@@ -35,23 +41,29 @@ class ObjectMapConfig:
     overlap_voxel_m: float = 0.1
     min_points: int = 8
     max_points: int = 4000
+    contact_tolerance: float = 0.1
 
 
 @dataclass(frozen=True, eq=False)
 class ObjectObservation:
-    """One detection lifted to 3D: world points (meters), feature, label and score."""
+    """One detection lifted to 3D: world points (meters), feature, label and score;
+    contact_range_m: set when the points are a ground-contact stand-in placed at this
+    horizontal range (meters), None when they come from depth."""
 
     label: str
     score: float
     points_world: np.ndarray
     feature: np.ndarray
+    contact_range_m: float | None = None
 
 
 @dataclass(eq=False)
 class MappedObject:
     """A fused object. Counters: detections merged into it, times it was in view, and times it
     was in view but not detected (used to reject false positives). unverified: known only
-    from a prior map (a contextual video), not detected live yet."""
+    from a prior map (a contextual video), not detected live yet. contact_range_m: the
+    points are a ground-contact stand-in seen from this range (meters); None once depth
+    has placed the object."""
 
     id: int
     points: np.ndarray
@@ -64,6 +76,7 @@ class MappedObject:
     first_step: int = 0
     last_step: int = 0
     unverified: bool = False
+    contact_range_m: float | None = None
 
     @property
     def label(self) -> str:
@@ -142,13 +155,16 @@ class ObjectMap:
 
     def similarity(self, obj: MappedObject, obs: ObjectObservation) -> float:
         """s = w_vis * S_vis + w_geo * S_geo (0 when the boxes are more than 0.5 m apart)."""
+        c = self.config
+        # a stand-in is only as good as its range: it overlaps within a tolerance of it
+        ranges = [r for r in (obj.contact_range_m, obs.contact_range_m) if r is not None]
+        slack = c.contact_tolerance * max(ranges) if ranges else 0.0
         lo, hi = obj.bbox
         plo, phi = obs.points_world.min(axis=0), obs.points_world.max(axis=0)
-        if (plo > hi + 0.5).any() or (phi < lo - 0.5).any():
+        if (plo > hi + 0.5 + slack).any() or (phi < lo - 0.5 - slack).any():
             return 0.0
-        c = self.config
         s_vis = float(obj.feature @ obs.feature)
-        s_geo = geometric_overlap(obj.points, obs.points_world, c.overlap_voxel_m)
+        s_geo = geometric_overlap(obj.points, obs.points_world, max(c.overlap_voxel_m, slack))
         return c.w_vis * s_vis + c.w_geo * s_geo
 
     def _best_match(self, obs: ObjectObservation) -> MappedObject | None:
@@ -164,7 +180,17 @@ class ObjectMap:
         oid = self._next_id
         self._next_id += 1
         self._objects[oid] = MappedObject(
-            oid, obs.points_world, obs.feature.copy(), obs.score, labels, n, 0, 0, step, step
+            oid,
+            obs.points_world,
+            obs.feature.copy(),
+            obs.score,
+            labels,
+            n,
+            0,
+            0,
+            step,
+            step,
+            contact_range_m=obs.contact_range_m,
         )
         return oid
 
@@ -172,17 +198,31 @@ class ObjectMap:
         self, best: MappedObject, obs: ObjectObservation, labels: Counter[str], n: int
     ) -> None:
         """Merge n detections' worth of obs into best (feature weighted by counts)."""
-        c = self.config
         best.feature = normalize(best.feature * best.n_detections + obs.feature * n).astype(
             np.float32
         )
-        merged = voxel_downsample(np.vstack([best.points, obs.points_world]), c.voxel_m)
-        if len(merged) > c.max_points:
-            merged = merged[np.linspace(0, len(merged) - 1, c.max_points).astype(np.int64)]
-        best.points = merged
+        best.points, best.contact_range_m = self._fused_points(best, obs)
         best.confidence = max(best.confidence, obs.score)
         best.label_counts.update(labels)
         best.n_detections += n
+
+    def _fused_points(
+        self, best: MappedObject, obs: ObjectObservation
+    ) -> tuple[np.ndarray, float | None]:
+        """Points (and stand-in range) after merging obs into best: depth over stand-ins,
+        nearer stand-ins over farther ones (their error grows with range), union of depths."""
+        mine, theirs = best.contact_range_m, obs.contact_range_m
+        if theirs is not None:
+            if mine is None or theirs > mine + 0.25:
+                return best.points, mine
+            return obs.points_world, theirs
+        if mine is not None:
+            return obs.points_world, None
+        c = self.config
+        merged = voxel_downsample(np.vstack([best.points, obs.points_world]), c.voxel_m)
+        if len(merged) > c.max_points:
+            merged = merged[np.linspace(0, len(merged) - 1, c.max_points).astype(np.int64)]
+        return merged, None
 
     def update(self, observations: list[ObjectObservation], step: int) -> list[int]:
         """Associate and fuse; returns the object id each observation went to (-1 if too small)."""
@@ -193,7 +233,7 @@ class ObjectMap:
             if len(pts) < c.min_points:
                 ids.append(-1)
                 continue
-            obs = ObjectObservation(obs.label, obs.score, pts, obs.feature)
+            obs = ObjectObservation(obs.label, obs.score, pts, obs.feature, obs.contact_range_m)
             best = self._best_match(obs)
             if best is None:
                 ids.append(self._add(obs, Counter({obs.label: 1}), 1, step))
@@ -214,7 +254,9 @@ class ObjectMap:
         ids = []
         for src in objects:
             pts = src.points @ T_dst_src[:3, :3].T + T_dst_src[:3, 3]
-            obs = ObjectObservation(src.label, src.confidence, pts, src.feature)
+            obs = ObjectObservation(
+                src.label, src.confidence, pts, src.feature, src.contact_range_m
+            )
             best = self._best_match(obs)
             if best is None:
                 oid = self._add(obs, Counter(src.label_counts), src.n_detections, step)

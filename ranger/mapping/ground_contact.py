@@ -1,0 +1,114 @@
+"""Placing a detection on the floor where depth has none (the ground-contact prior).
+
+Monocular depth needs a baseline, and turning in place (how every search starts) gives
+none, so a detected chair often has no trusted depth pixel at all. Most things a robot is
+sent to stand on the floor, and the floor is known (the camera's height above it is): the
+ray through the lowest pixel of the detection's mask meets the floor where the object
+touches it. The mask is then stood up as a vertical slab at that depth. This is a
+stand-in for the object's near face, to head for; a depth-backed view replaces it (see
+ObjectMap.update).
+
+The estimate is wrong when the mask's lowest pixel is not a floor contact: an object cut
+off by the image's bottom edge (refused here), one occluded at its foot, or one standing on
+furniture (a monitor on a desk is placed too far). Its range error grows with distance, so
+estimates are refused beyond max_range_m and nearer views supersede farther ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ranger.camera import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class GroundContactConfig:
+    """enabled: use the prior for detections with too little trusted depth;
+    min_range_m / max_range_m: horizontal distances (meters) at which a contact is believed;
+    bottom_margin_frac: a mask reaching this close (fraction of the image height) to the
+    image's bottom edge is cut off, its contact unseen; contact_rows_frac: the mask pixels
+    this close (fraction of its height) to its lowest row give the contact column;
+    stride_px: slab point spacing (camera pixels) when the frame has no point map;
+    stop_range_m: a robot that reached a stand-in placed from farther than this looks down
+    (to see the contact from close by) before it stops."""
+
+    enabled: bool = False
+    min_range_m: float = 0.3
+    max_range_m: float = 5.0
+    bottom_margin_frac: float = 0.02
+    contact_rows_frac: float = 0.05
+    stride_px: int = 4
+    stop_range_m: float = 2.5
+
+
+@dataclass(frozen=True, eq=False)
+class GroundContact:
+    """A detection placed by its floor contact: world points (N, 3) of its slab and the
+    horizontal range (meters) from the camera to the contact point."""
+
+    points_world: np.ndarray
+    range_m: float
+
+
+def lift_by_ground_contact(
+    mask: np.ndarray,
+    stride: int,
+    intrinsics: CameraIntrinsics,
+    T_world_cam: np.ndarray,
+    floor_z_m: float,
+    config: GroundContactConfig,
+) -> GroundContact | None:
+    """Points of a detection stood on the floor, or None when its contact is not seen.
+
+    Args:
+        mask: (H, W) bool detection mask at camera resolution (or a scaled copy).
+        stride: the slab has a point every stride camera pixels.
+        intrinsics: the camera.
+        T_world_cam: (4, 4) camera-to-world pose, world z up (meters).
+        floor_z_m: height of the floor in the world frame.
+    """
+    rows, cols = np.nonzero(mask)
+    if len(rows) == 0:
+        return None
+    sy = intrinsics.height / mask.shape[0]
+    sx = intrinsics.width / mask.shape[1]
+    bottom = int(rows.max())
+    if (bottom + 1) * sy >= intrinsics.height * (1.0 - config.bottom_margin_frac):
+        return None  # cut off by the image's edge: the contact is below it
+    span = max(1, bottom - int(rows.min()))
+    near = rows >= bottom - max(1, int(config.contact_rows_frac * span))
+    u = (float(np.median(cols[near])) + 0.5) * sx
+    v = (bottom + 1.0) * sy  # the mask's lower edge
+    ray_cam = np.array(
+        [(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, 1]
+    )
+    R, C = T_world_cam[:3, :3], T_world_cam[:3, 3]
+    ray_w = R @ ray_cam
+    if ray_w[2] >= -1e-6:
+        return None  # at or above the horizon: it never meets the floor
+    z_cam = (floor_z_m - C[2]) / ray_w[2]  # depth along the optical axis (ray has z = 1)
+    range_m = float(z_cam * np.hypot(ray_w[0], ray_w[1]))
+    if not config.min_range_m <= range_m <= config.max_range_m:
+        return None
+    # camera pixels every stride, at the centres of the stride cells, looked up in the mask
+    gv = np.arange(stride // 2, intrinsics.height, stride)
+    gu = np.arange(stride // 2, intrinsics.width, stride)
+    sub = mask[
+        np.ix_(
+            np.minimum((gv / sy).astype(int), mask.shape[0] - 1),
+            np.minimum((gu / sx).astype(int), mask.shape[1] - 1),
+        )
+    ]
+    gr, gc = np.nonzero(sub)
+    if len(gr) == 0:
+        return None
+    pu = (gu[gc] + 0.5 - intrinsics.cx) / intrinsics.fx
+    pv = (gv[gr] + 0.5 - intrinsics.cy) / intrinsics.fy
+    pts_cam = np.stack([pu, pv, np.ones_like(pu)], 1) * z_cam
+    pts = pts_cam @ R.T + C
+    pts = pts[pts[:, 2] >= floor_z_m]  # pixels below the contact row lie under the floor
+    if len(pts) == 0:
+        return None
+    return GroundContact(pts, range_m)

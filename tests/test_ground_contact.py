@@ -1,0 +1,120 @@
+"""Placing detections on the floor by where they touch it (no depth)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ranger.camera import CameraIntrinsics, T_world_cam_from_agent
+from ranger.mapping.ground_contact import GroundContactConfig, lift_by_ground_contact
+from ranger.mapping.object_map import ObjectMap, ObjectObservation
+
+INTR = CameraIntrinsics.from_hfov(320, 240, 79.0)
+H_CAM = 0.88
+ON = GroundContactConfig(enabled=True)
+
+
+def _box_mask(
+    T: np.ndarray, x_m: float, y: tuple[float, float], z: tuple[float, float]
+) -> np.ndarray:
+    """Pixels whose ray meets the face x = x_m of a box spanning y and z (world, meters)."""
+    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width]
+    rays = np.stack(
+        [(u + 0.5 - INTR.cx) / INTR.fx, (v + 0.5 - INTR.cy) / INTR.fy, np.ones(u.shape)], -1
+    )
+    d = rays @ T[:3, :3].T
+    C = T[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (x_m - C[0]) / d[..., 0]
+    p = C + t[..., None] * d
+    return (
+        (t > 0)
+        & (p[..., 1] >= y[0])
+        & (p[..., 1] <= y[1])
+        & (p[..., 2] >= z[0])
+        & (p[..., 2] <= z[1])
+    )
+
+
+@pytest.mark.parametrize(("dist_m", "yaw_deg"), [(2.0, 0.0), (3.5, 10.0), (4.5, -15.0)])
+def test_an_object_on_the_floor_is_placed_at_its_contact(dist_m: float, yaw_deg: float) -> None:
+    T = T_world_cam_from_agent(0.0, 0.0, math.radians(yaw_deg), 0.0, H_CAM)
+    mask = _box_mask(T, dist_m, (-0.3, 0.3), (0.0, 0.8))
+    g = lift_by_ground_contact(mask, 4, INTR, T, 0.0, ON)
+    assert g is not None
+    # the face's foot is seen along a slanted ray: the contact lies on the face, a bit
+    # off its centre line, so range and points agree with the face to a few percent
+    foot = np.median(g.points_world[g.points_world[:, 2] < 0.1], axis=0)
+    assert abs(foot[0] - dist_m) < 0.03 * dist_m
+    assert np.all(np.abs(g.points_world[:, 0] - dist_m) < 0.05 * dist_m + 0.05)
+    assert g.points_world[:, 2].min() >= 0.0
+    assert abs(g.points_world[:, 2].max() - 0.8) < 0.08
+    assert abs(g.range_m - math.hypot(foot[0], foot[1])) < 0.05
+
+
+def test_contact_that_is_not_seen_gives_nothing() -> None:
+    T = T_world_cam_from_agent(0.0, 0.0, 0.0, 0.0, H_CAM)
+    # too close: its foot is below the image's bottom edge
+    assert (
+        lift_by_ground_contact(_box_mask(T, 0.9, (-0.3, 0.3), (0.0, 0.8)), 4, INTR, T, 0.0, ON)
+        is None
+    )
+    # a picture on the wall: its lowest pixel is above the horizon
+    assert (
+        lift_by_ground_contact(_box_mask(T, 3.0, (-0.3, 0.3), (1.0, 1.4)), 4, INTR, T, 0.0, ON)
+        is None
+    )
+    # far away: the contact is believed only within max_range_m
+    far = _box_mask(T, 7.0, (-0.5, 0.5), (0.0, 0.8))
+    assert far.any() and lift_by_ground_contact(far, 4, INTR, T, 0.0, ON) is None
+    assert lift_by_ground_contact(np.zeros((240, 320), bool), 4, INTR, T, 0.0, ON) is None
+
+
+def test_a_scaled_mask_gives_the_same_contact() -> None:
+    T = T_world_cam_from_agent(0.0, 0.0, 0.0, 0.0, H_CAM)
+    big = CameraIntrinsics.from_hfov(640, 480, 79.0)
+    mask = _box_mask(T, 3.0, (-0.3, 0.3), (0.0, 0.8))  # at 320x240, camera at 640x480
+    g = lift_by_ground_contact(mask, 4, big, T, 0.0, ON)
+    assert g is not None and abs(g.range_m - 3.0) < 0.1
+
+
+def _slab(x_m: float, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.c_[np.full(200, x_m), rng.uniform(-0.3, 0.3, 200), rng.uniform(0, 0.8, 200)]
+
+
+def _feat() -> np.ndarray:
+    v = np.zeros(8, dtype=np.float32)
+    v[0] = 1.0
+    return v
+
+
+def test_depth_replaces_a_stand_in_and_a_stand_in_never_moves_depth() -> None:
+    m = ObjectMap()
+    (a,) = m.update([ObjectObservation("chair", 0.8, _slab(3.3), _feat(), 3.3)], 0)
+    o = m.get(a)
+    assert o is not None and o.contact_range_m == 3.3
+    # depth sees it 0.3 m nearer (within the stand-in's 10% tolerance): one object, on depth
+    (b,) = m.update([ObjectObservation("chair", 0.8, _slab(3.0, 1), _feat())], 1)
+    assert b == a and o.contact_range_m is None
+    assert abs(float(o.points[:, 0].mean()) - 3.0) < 0.01
+    # a later stand-in of it counts as a detection but leaves the depth-backed points
+    (c,) = m.update([ObjectObservation("chair", 0.8, _slab(3.2, 2), _feat(), 3.2)], 2)
+    assert c == a and o.n_detections == 3
+    assert abs(float(o.points[:, 0].mean()) - 3.0) < 0.01
+
+
+def test_nearer_stand_ins_replace_farther_ones() -> None:
+    m = ObjectMap()
+    (a,) = m.update([ObjectObservation("chair", 0.8, _slab(4.2), _feat(), 4.2)], 0)
+    o = m.get(a)
+    assert o is not None
+    (b,) = m.update([ObjectObservation("chair", 0.8, _slab(3.9, 1), _feat(), 2.0)], 1)
+    assert b == a and o.contact_range_m == 2.0
+    assert abs(float(o.points[:, 0].mean()) - 3.9) < 0.01
+    # seen again from farther: the nearer estimate stays
+    (c,) = m.update([ObjectObservation("chair", 0.8, _slab(4.1, 2), _feat(), 4.0)], 2)
+    assert c == a and o.contact_range_m == 2.0
+    assert abs(float(o.points[:, 0].mean()) - 3.9) < 0.01
