@@ -357,3 +357,28 @@ def test_an_off_centre_principal_point(apartment: SimWorld) -> None:
         geo = slam.track(_frame(apartment.renderer.render(pose.T_world_cam(H)).rgb, i), act)
     assert geo is not None and geo.point_map is not None
     assert geo.point_map.confidence.shape == (120, 160)
+
+
+def test_a_fit_far_from_the_commanded_motion_is_not_believed() -> None:
+    # actuation spreads ~1 degree and a few cm per step; a fit on mis-depthed features that
+    # jumps 8 degrees and 0.35 m sideways is a bad fit, a blocked move is not
+    m = MotionModel()
+    start = PlanarPose(1.0, 2.0, 0.3)
+    pred, sigma = m.predict(start, Action.MOVE_FORWARD)
+    assert m.plausible(
+        pred, pred.moved(0.03, -0.02, math.radians(2.0)), sigma, Action.MOVE_FORWARD, 3.0
+    )
+    assert m.plausible(pred, start, sigma, Action.MOVE_FORWARD, 3.0)  # blocked
+    bad = [
+        pred.moved(0.0, 0.35, 0.0),  # sideways
+        pred.moved(0.3, 0.0, 0.0),  # ran on
+        pred.moved(0.0, 0.0, math.radians(12.0)),  # heading swung
+        start.moved(-0.3, 0.0, 0.0),  # backwards
+    ]
+    assert not any(m.plausible(pred, p, sigma, Action.MOVE_FORWARD, 3.0) for p in bad)
+    # a turn may not translate, and its angle spreads by the turn sigma
+    tpred, tsig = m.predict(start, Action.TURN_LEFT)
+    assert m.plausible(
+        tpred, tpred.moved(0.01, 0.0, math.radians(6.0)), tsig, Action.TURN_LEFT, 3.0
+    )
+    assert not m.plausible(tpred, tpred.moved(0.2, 0.0, 0.0), tsig, Action.TURN_LEFT, 3.0)

@@ -57,6 +57,9 @@ class MonocularSlamConfig:
         min/max_source_baseline_m, max_source_angle_rad: which views can give depth.
         depth_sources: views swept against per frame.
         max_depth_m: farther points get no confidence.
+        motion_gate_sigmas: a tracked pose further than this many prior sigmas from the
+            commanded motion (beyond falling short, which a blocked move does) is not
+            believed: the frame counts as lost and is relocalised.
         video_sigma / video_radius_px: frames without a command (a video) are predicted at
             constant velocity with this prior (forward m, left m, yaw rad) and matched
             within this radius (tracking pixels).
@@ -91,6 +94,7 @@ class MonocularSlamConfig:
     loop_min_gap: int = 8
     loop_radius_m: float = 3.0
     retrieval_candidates: int = 3
+    motion_gate_sigmas: float = 3.0
     video_sigma: tuple[float, float, float] = (0.12, 0.06, math.radians(8.0))
     video_radius_px: float = 50.0
     features: FeatureConfig = field(default_factory=FeatureConfig)

@@ -95,3 +95,22 @@ class MotionModel:
             )
             return PlanarPose(pose.x_m, pose.y_m, pose.yaw_rad, pitch), small
         return pose, small
+
+    def plausible(
+        self,
+        pred: PlanarPose,
+        pose: PlanarPose,
+        sigma: np.ndarray,
+        action: Action,
+        k: float,
+    ) -> bool:
+        """Whether pose is within k sigmas (forward m, left m, yaw rad) of the prediction
+        pred for action: a move may fall short (blocked) but not run on, drift sideways
+        or swing its heading far beyond the actuation's spread."""
+        fwd, left, dyaw = pred.delta_to(pose)
+        short = self.forward_m if action == Action.MOVE_FORWARD else 0.0
+        return bool(
+            -short - k * sigma[0] <= fwd <= k * sigma[0]
+            and abs(left) <= k * sigma[1]
+            and abs(dyaw) <= k * sigma[2]
+        )

@@ -112,6 +112,7 @@ class MonocularSlam:
             self.config, self._K_track, self._K_depth, self._rays_z1, self._h, self._scale
         )
         self._lost_run = 0
+        self._lost_var = np.zeros(3)  # prior variance accumulated over the lost frames
         self._lost = 0
         self._relocs = 0
         self._depth_frames = 0
@@ -187,8 +188,13 @@ class MonocularSlam:
                 pose = fit.pose
         if tracking_ok:
             self._lost_run = 0
+            self._lost_var = np.zeros(3)
         else:
             self._lost_run += 1
+            # the prediction walks on: its uncertainty adds up, and a forward move may as
+            # well have been blocked (half a step either way)
+            blocked = cfg.motion.forward_m / 2 if action == Action.MOVE_FORWARD else 0.0
+            self._lost_var = self._lost_var + sigma**2 + np.array([blocked**2, 0.0, 0.0])
             self._lost += 1
         self._pose = pose
         if tracking_ok:
@@ -311,7 +317,7 @@ class MonocularSlam:
         if action == Action.MOVE_FORWARD or video:
             starts.append(PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad))
         if self._lost_run > 0:
-            sigma = sigma + np.array([0.1, 0.1, 0.1]) * self._lost_run
+            sigma = np.sqrt(sigma**2 + self._lost_var)
         # the floor hypothesis is biased (whatever stands on the floor is nearer than the
         # floor behind it), so it only stands in while the keyframe has few depths
         few = int(np.isfinite(kf.feature_depth_m[i]).sum()) < cfg.min_depth_matches
@@ -327,6 +333,10 @@ class MonocularSlam:
         if fit.inlier_count < cfg.min_inliers:
             return None
         if self._lost_run > 0 and fit.inlier_count < cfg.attach_inlier_ratio * len(i):
+            return None
+        if action is not None and not cfg.motion.plausible(
+            pred, fit.pose, sigma, action, cfg.motion_gate_sigmas
+        ):
             return None
         self._last_match_frac = fit.inlier_count / max(len(kf.features), 1)
         return fit
