@@ -100,7 +100,9 @@ class StepEvent:
 
 @dataclass(frozen=True)
 class ObjectSummary:
-    """A mapped object as reported to callers (positions in meters, map frame)."""
+    """A mapped object as reported to callers (positions in meters, map frame);
+    contact_range_m: set when its position is a ground-contact stand-in seen from that range
+    (no depth yet; about 10% of the range is its error)."""
 
     id: int
     label: str
@@ -108,6 +110,7 @@ class ObjectSummary:
     position: tuple[float, float, float]
     size: tuple[float, float, float]
     observations: int
+    contact_range_m: float | None = None
 
     @classmethod
     def of(cls, o: MappedObject) -> ObjectSummary:
@@ -120,6 +123,7 @@ class ObjectSummary:
             (float(c[0]), float(c[1]), float(c[2])),
             (float(hi[0] - lo[0]), float(hi[1] - lo[1]), float(hi[2] - lo[2])),
             o.n_detections,
+            o.contact_range_m,
         )
 
 

@@ -97,6 +97,7 @@ class ObjectReport:
     observations: int
     distance_m: float | None
     similarity: float | None
+    contact_range_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -494,6 +495,7 @@ class RobotSession:
                         s.observations,
                         None if pose is None else round(o.distance_xy_m(pose.x_m, pose.y_m), 3),
                         None if emb is None else round(float(o.feature @ emb), 4),
+                        None if s.contact_range_m is None else round(s.contact_range_m, 2),
                     )
                 )
         if emb is not None:

@@ -141,6 +141,8 @@ async def test_find_then_read_only_tools(factory: Factory, world: SimWorld, tmp_
         objs = r.structured_content["objects"]  # type: ignore[index]
         assert not r.is_error and 1 <= len(objs) <= 5
         assert objs[0]["label"] == "bed" and objs[0]["id"] == res["object"]["id"]
+        # placed by (privileged) depth, not by its floor contact
+        assert objs[0]["floor_contact_range_m"] is None
         sims = [o["similarity"] for o in objs]
         assert sims == sorted(sims, reverse=True)
         r = await c.call_tool("list_objects", {"min_confidence": 0.99})

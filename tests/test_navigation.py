@@ -16,7 +16,7 @@ from ranger.envs.sim.config import CameraConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.views import look_at_object
 from ranger.eval.runner import EvalConfig, format_table, run_eval
-from ranger.navigator import StopReason
+from ranger.navigator import ObjectSummary, StopReason
 from ranger.perception.models.config import ModelPerceptionConfig
 from ranger.perception.sim_sensor import (
     SimDetectorNoise,
@@ -217,3 +217,46 @@ def test_parallax_moves_turn_away_from_a_wall(text: MiniLMTextEncoder) -> None:
     assert turns_in_row <= 3
     st = env.privileged.state
     assert math.hypot(st.x_m - 0.6, st.y_m - 0.6) > 0.15
+
+
+@pytest.mark.parametrize("label", ["bed", "chair"])
+def test_an_rgb_start_maps_what_it_sees_by_its_floor_contact(
+    world: SimWorld, text: MiniLMTextEncoder, label: str
+) -> None:
+    """An RGB-only robot has no depth on its first frames (no baseline yet): a detection is
+    stood on the floor where it touches it, near the true object; with the prior off the
+    object stays unmapped."""
+    obj = world.scene.objects_of(label)[0]
+    start = look_at_object(world, obj, 2.4, 3.5)
+    assert start is not None
+    start = replace(start, pitch_rad=0.0)  # the robot starts level
+    preset = get_preset("rgb")
+    assert preset.navigator.contact.enabled
+    for enabled in (True, False):
+        env = SimEnv(world, seed=0)
+        env.reset(start)
+        nav_cfg = replace(
+            preset.navigator, contact=replace(preset.navigator.contact, enabled=enabled)
+        )
+        nav = build_sim_navigator(replace(preset, navigator=nav_cfg), env, text, seed=0)
+        nav.look()
+        assert nav.last_estimate is not None and nav.last_estimate.point_map is None
+        found = [o for o in nav.objects if o.label == label]
+        if not enabled:
+            assert not found
+            continue
+        assert found and found[0].contact_range_m is not None
+        # callers are told the position is a floor-contact estimate
+        assert ObjectSummary.of(found[0]).contact_range_m == found[0].contact_range_m
+        # the map frame starts at the robot: move the true object into it
+        c, s = math.cos(start.yaw_rad), math.sin(start.yaw_rad)
+        dx, dy = obj.center[0] - start.x_m, obj.center[1] - start.y_m
+        lo, hi = obj.bbox_min[:2], obj.bbox_max[:2]
+        pts = found[0].points[:, :2]
+        world_xy = np.c_[
+            start.x_m + c * pts[:, 0] - s * pts[:, 1], start.y_m + s * pts[:, 0] + c * pts[:, 1]
+        ]
+        # the slab stands at the object's near face: within 0.3 m of its footprint
+        gap = np.maximum(np.maximum(lo - world_xy, world_xy - hi), 0.0)
+        assert float(np.median(np.hypot(gap[:, 0], gap[:, 1]))) < 0.3
+        assert math.hypot(dx, dy) > 1.0

@@ -178,6 +178,12 @@ class ObjectInfo(BaseModel):
     similarity: float | None = Field(
         None, description="Cosine similarity of the object's feature to the query (-1..1)."
     )
+    floor_contact_range_m: float | None = Field(
+        None,
+        description="Set when the position is only estimated from where the object meets the "
+        "floor (no depth yet), seen from this range in meters; its error is about a tenth "
+        "of it. None: placed by depth.",
+    )
 
     @classmethod
     def of(cls, r: ObjectReport) -> ObjectInfo:
@@ -190,6 +196,7 @@ class ObjectInfo(BaseModel):
             observations=r.observations,
             distance_m=r.distance_m,
             similarity=r.similarity,
+            floor_contact_range_m=r.contact_range_m,
         )
 
 
@@ -319,6 +326,9 @@ def navigation_result(
             size_m=tuple(round(v, 3) for v in o.size),
             observations=o.observations,
             distance_m=None if out.distance_m is None else round(out.distance_m, 3),
+            floor_contact_range_m=None
+            if o.contact_range_m is None
+            else round(o.contact_range_m, 2),
         )
     res = NavigationResult(
         found=out.found,
