@@ -266,6 +266,11 @@ class Navigator:
         self._goal_text: str | None = None
         self._value: ValueMap | None = None
         self._blocked_in_row = 0
+        #: per object detected in the last frame: where its floor contact was seen (m)
+        self._feet: dict[int, float | None] = {}
+        self._closing_steps = 0
+        self._close_key: str | None = None
+        self._close_rounds = 0
         self._scan_turns = 0
         self._parallax_moves = 0
         self._parallax_turns = 0
@@ -403,6 +408,19 @@ class Navigator:
         band = self.config.settings.mask_depth_band
         obs = []
         for d, m, f in zip(dets, masks, feats, strict=True):
+            g = (
+                lift_by_ground_contact(
+                    m,
+                    point_map.stride if point_map is not None else contact.stride_px,
+                    self.intrinsics,
+                    T_world_cam,
+                    floor_z_m,
+                    contact,
+                )
+                if by_contact and floor_z_m is not None
+                else None
+            )
+            foot = None if g is None else g.range_m
             ms = np.zeros((1, 1), dtype=bool)
             if point_map is not None:
                 z = point_map.points_cam[..., 2]
@@ -413,22 +431,15 @@ class Navigator:
                     med = float(np.median(z[ms]))
                     ms &= np.abs(z - med) <= max(0.25, band * med)
             if ms.sum() < 3 or point_map is None:
-                if by_contact and floor_z_m is not None:
-                    g = lift_by_ground_contact(
-                        m,
-                        point_map.stride if point_map is not None else contact.stride_px,
-                        self.intrinsics,
-                        T_world_cam,
-                        floor_z_m,
-                        contact,
+                if g is not None:
+                    obs.append(
+                        ObjectObservation(d.label, d.score, g.points_world, f, g.range_m, foot)
                     )
-                    if g is not None:
-                        obs.append(
-                            ObjectObservation(d.label, d.score, g.points_world, f, g.range_m)
-                        )
                 continue
             obs.append(
-                ObjectObservation(d.label, d.score, point_map.world_points(T_world_cam, ms), f)
+                ObjectObservation(
+                    d.label, d.score, point_map.world_points(T_world_cam, ms), f, None, foot
+                )
             )
         return obs
 
@@ -437,6 +448,7 @@ class Navigator:
         dets = self.detector.detect(frame, prompt)
         obs = self._observations(frame, dets, geo.point_map, geo.T_world_cam, geo.floor_z_m)
         ids = self.objects.update(obs, self.steps)
+        self._feet = {i: o.foot_range_m for i, o in zip(ids, obs, strict=True) if i >= 0}
         self.objects.note_visibility(self._objects_in_view(geo), {i for i in ids if i >= 0})
         pm = geo.point_map
         if geo.is_keyframe and pm is not None:
@@ -834,15 +846,14 @@ class Navigator:
         if turn is not None:
             return turn
         o = self.objects.get(target.object_id) if target.object_id is not None else None
-        far = (
-            o is not None
-            and o.contact_range_m is not None
-            and o.contact_range_m > self.config.contact.stop_range_m
-        )
-        if far and pose.pitch_rad > -0.1:
-            # a stand-in placed from afar; up close its floor contact is below the image,
-            # looking down shows it (and places the object from here)
-            return Action.LOOK_DOWN
+        if (
+            self.config.contact.enabled
+            and o is not None
+            and target.mode in (Mode.GOAL, Mode.NAVIGATE)
+        ):
+            step = self._close_in(pose, o, target.key)
+            if step is not None:
+                return step
         if target.mode == Mode.NAVIGATE or (
             target.mode == Mode.GOAL and (o is None or not o.unverified)
         ):
@@ -858,6 +869,60 @@ class Navigator:
                 self.objects.remove(o.id)  # a video's object that is not (or no longer) there
             return None
         return Action.TURN_LEFT if (self.steps // 2) % 2 == 0 else Action.TURN_RIGHT
+
+    def _close_in(self, pose: Pose2D, o: MappedObject, key: str) -> Action | None:
+        """Arrived by the map: check the distance by the object's foot. Monocular depth that
+        bled in front of an object (or a stand-in placed from afar) puts it too near, and
+        level, a foot closer than ~1.4 m is below the image. So: look down; if the foot is
+        farther than close_in_m, look up and step forward the steps that distance takes
+        (level, where tracking sees the steps), unless the body would touch a mapped
+        obstacle one step ahead; then look again (max_close_rounds looks per target).
+        None: stop here."""
+        c = self.config.contact
+        if key != self._close_key:
+            self._close_key, self._close_rounds, self._closing_steps = key, 0, 0
+        if self._closing_steps > 0:
+            if pose.pitch_rad < -0.1:
+                return Action.LOOK_UP
+            assert self.grids is not None
+            r, col = self.grids.to_cell(
+                pose.x_m + c.forward_step_m * math.cos(pose.yaw_rad),
+                pose.y_m + c.forward_step_m * math.sin(pose.yaw_rad),
+            )
+            if self._body_clear(r, col, o):
+                self._closing_steps -= 1
+                return Action.MOVE_FORWARD
+            self._closing_steps = 0
+        if pose.pitch_rad > -0.1:
+            if self._close_rounds >= c.max_close_rounds:
+                return None
+            self._close_rounds += 1
+            return Action.LOOK_DOWN
+        foot = self._feet.get(o.id)
+        if foot is not None and foot > c.close_in_m:
+            self._closing_steps = math.ceil((foot - c.close_in_m) / c.forward_step_m)
+            return Action.LOOK_UP
+        return None
+
+    def _body_clear(self, row: int, col: int, o: MappedObject) -> bool:
+        """Whether the body (radius, no planner margin) centred on cell (row, col) touches no
+        obstacle cell other than the object's own: depth that bled in front of the object
+        put its points (and obstacles) nearer than the foot now seen."""
+        assert self.grids is not None
+        g = self.grids
+        res = g.config.resolution_m
+        k = math.ceil(self.config.local.radius_m / res)
+        h, w = g.shape
+        if not (k <= row < h - k and k <= col < w - k):
+            return False
+        win = (slice(row - k, row + k + 1), slice(col - k, col + k + 1))
+        obst = g.obstacle[win].copy()
+        rows, cols, ok = g.cells_of(o.points)
+        own = np.zeros(g.shape, dtype=bool)
+        own[rows[ok], cols[ok]] = True
+        obst &= ~cv2.dilate(own[win].astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        rr, cc = np.nonzero(obst)
+        return not bool((np.hypot(rr - k, cc - k) * res <= self.config.local.radius_m).any())
 
     def _fixed_target(self, fixed: int | tuple[float, float] | None) -> Target | None:
         assert self.grids is not None

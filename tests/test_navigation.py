@@ -16,6 +16,7 @@ from ranger.envs.sim.config import CameraConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.views import look_at_object
 from ranger.eval.runner import EvalConfig, format_table, run_eval
+from ranger.mapping.object_map import ObjectObservation
 from ranger.navigator import ObjectSummary, StopReason
 from ranger.perception.models.config import ModelPerceptionConfig
 from ranger.perception.sim_sensor import (
@@ -260,3 +261,42 @@ def test_an_rgb_start_maps_what_it_sees_by_its_floor_contact(
         gap = np.maximum(np.maximum(lo - world_xy, world_xy - hi), 0.0)
         assert float(np.median(np.hypot(gap[:, 0], gap[:, 1]))) < 0.3
         assert math.hypot(dx, dy) > 1.0
+
+
+def test_an_rgb_robot_closes_in_when_the_foot_is_farther_than_the_map(
+    world: SimWorld, text: MiniLMTextEncoder
+) -> None:
+    """Monocular depth that bled in front of an object makes the map put it too near, and
+    the robot stopped short (a bed 0.3-0.9 m beyond reach). Arrived by the map, it now looks
+    down at the object's floor contact and steps up to it."""
+    bed = world.scene.objects_of("bed")[0]
+    start = look_at_object(world, bed, 2.4, 3.5)
+    assert start is not None
+    start = replace(start, pitch_rad=0.0)
+
+    def gap_m(nav_env: SimEnv) -> float:
+        st = nav_env.privileged.state
+        lo, hi = bed.bbox_min[:2], bed.bbox_max[:2]
+        xy = np.array([st.x_m, st.y_m])
+        d = np.maximum(np.maximum(lo - xy, xy - hi), 0.0)
+        return float(np.hypot(*d))
+
+    gaps = {}
+    preset = get_preset("rgb")
+    for enabled in (True, False):
+        env = SimEnv(world, seed=0)
+        env.reset(start)
+        on = build_sim_navigator(preset, env, text, seed=0)
+        on.look()  # the bed, stood on the floor by its contact
+        (obj,) = [o for o in on.objects if o.label == "bed"]
+        # depth bled 1 m towards the robot: the object's points reach out in front of it
+        toward = -np.r_[obj.center[:2] / np.linalg.norm(obj.center[:2]), 0.0]
+        smeared = np.vstack([obj.points, obj.points + 1.0 * toward])
+        on.objects.update([ObjectObservation("bed", 0.9, smeared, obj.feature.copy())], on.steps)
+        assert obj.contact_range_m is None  # depth-backed now
+        if not enabled:
+            on.config = replace(on.config, contact=replace(on.config.contact, enabled=False))
+        res = on.go_to(obj.id, 40)
+        assert res.reason == StopReason.REACHED
+        gaps[enabled] = gap_m(env)
+    assert gaps[True] < gaps[False] - 0.2, gaps

@@ -31,8 +31,10 @@ class GroundContactConfig:
     image's bottom edge is cut off, its contact unseen; contact_rows_frac: the mask pixels
     this close (fraction of its height) to its lowest row give the contact column;
     stride_px: slab point spacing (camera pixels) when the frame has no point map;
-    stop_range_m: a robot that reached a stand-in placed from farther than this looks down
-    (to see the contact from close by) before it stops."""
+    close_in_m / forward_step_m / max_close_rounds: a robot that reached an object by the
+    map looks down at it and, when it sees its floor contact farther than close_in_m, steps
+    forward (forward_step_m a step) until it is about that far; at most max_close_rounds
+    looks per target."""
 
     enabled: bool = False
     min_range_m: float = 0.3
@@ -40,7 +42,9 @@ class GroundContactConfig:
     bottom_margin_frac: float = 0.02
     contact_rows_frac: float = 0.05
     stride_px: int = 4
-    stop_range_m: float = 2.5
+    close_in_m: float = 0.9
+    forward_step_m: float = 0.25
+    max_close_rounds: int = 2
 
 
 @dataclass(frozen=True, eq=False)
