@@ -132,12 +132,17 @@ def _inspector() -> list[str]:
     return [str(node), str(cli)]
 
 
+#: the server imports torch, transformers and open3d before it answers: on a loaded
+#: 2-core machine that took longer than the Inspector's default 15 s connect timeout
+WAIT = ["--connect-timeout", "120000"]
+
+
 def test_inspector_cli_lists_tools_and_calls_list_objects() -> None:
     cmd = _inspector()
     server = [sys.executable, "-m", "server", *SMALL]
     env = {**os.environ, "PATH": f"{Path(cmd[0]).parent}:{os.environ['PATH']}"}
     listed = subprocess.run(
-        [*cmd, "--cli", *server, "--method", "tools/list"],
+        [*cmd, "--cli", *server, *WAIT, "--method", "tools/list"],
         cwd=ROOT,
         env=env,
         capture_output=True,
@@ -148,7 +153,7 @@ def test_inspector_cli_lists_tools_and_calls_list_objects() -> None:
     names = {t["name"] for t in json.loads(listed.stdout)["tools"]}
     assert {"find_object", "navigate_to", "list_objects", "get_value_map"} <= names
     called = subprocess.run(
-        [*cmd, "--cli", *server, "--method", "tools/call", "--tool-name", "list_objects"],
+        [*cmd, "--cli", *server, *WAIT, "--method", "tools/call", "--tool-name", "list_objects"],
         cwd=ROOT,
         env=env,
         capture_output=True,
