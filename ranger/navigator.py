@@ -25,7 +25,11 @@ from ranger.geometry.base import (
     PointMap,
 )
 from ranger.mapping.grids import GridConfig, OccupancyGrids
-from ranger.mapping.ground_contact import GroundContactConfig, lift_by_ground_contact
+from ranger.mapping.ground_contact import (
+    GroundContactConfig,
+    find_floor_contact,
+    stand_on_floor,
+)
 from ranger.mapping.object_map import (
     MappedObject,
     ObjectMap,
@@ -400,47 +404,41 @@ class Navigator:
         the floor's height known and the ground-contact prior on, a detection with too
         little trusted depth is stood on the floor instead (mapping/ground_contact.py)."""
         contact = self.config.contact
-        by_contact = contact.enabled and floor_z_m is not None
-        if not dets or (point_map is None and not by_contact):
+        floor = floor_z_m if contact.enabled else None
+        if not dets or (point_map is None and floor is None):
             return []
         masks = self.segmenter.segment(frame, dets, point_map)
         feats = self.embedder.embed_regions(frame, masks)
         band = self.config.settings.mask_depth_band
+        if point_map is not None:
+            z = point_map.points_cam[..., 2]
+            trusted = point_map.confidence >= CONFIDENCE_THRESHOLD
         obs = []
         for d, m, f in zip(dets, masks, feats, strict=True):
-            g = (
-                lift_by_ground_contact(
-                    m,
-                    point_map.stride if point_map is not None else contact.stride_px,
-                    self.intrinsics,
-                    T_world_cam,
-                    floor_z_m,
-                    contact,
-                )
-                if by_contact and floor_z_m is not None
-                else None
+            # where it touches the floor: kept with every observation (the arrival check
+            # reads it), and the placement when depth has too little
+            foot = (
+                None
+                if floor is None
+                else find_floor_contact(m, self.intrinsics, T_world_cam, floor, contact)
             )
-            foot = None if g is None else g.range_m
-            ms = np.zeros((1, 1), dtype=bool)
+            foot_m = None if foot is None else foot.range_m
             if point_map is not None:
-                z = point_map.points_cam[..., 2]
-                trusted = point_map.confidence >= CONFIDENCE_THRESHOLD
                 ms = mask_on_grid(m, point_map, self.intrinsics) & trusted
                 if band is not None and ms.sum() >= 3:
                     # window-matched depth bleeds across object edges: keep the object's layer
                     med = float(np.median(z[ms]))
                     ms &= np.abs(z - med) <= max(0.25, band * med)
-            if ms.sum() < 3 or point_map is None:
-                if g is not None:
-                    obs.append(
-                        ObjectObservation(d.label, d.score, g.points_world, f, g.range_m, foot)
-                    )
+                if ms.sum() >= 3:
+                    pts = point_map.world_points(T_world_cam, ms)
+                    obs.append(ObjectObservation(d.label, d.score, pts, f, None, foot_m))
+                    continue
+            if foot is None or floor is None:
                 continue
-            obs.append(
-                ObjectObservation(
-                    d.label, d.score, point_map.world_points(T_world_cam, ms), f, None, foot
-                )
-            )
+            stride = point_map.stride if point_map is not None else contact.stride_px
+            slab = stand_on_floor(m, foot, stride, self.intrinsics, T_world_cam, floor)
+            if slab is not None:
+                obs.append(ObjectObservation(d.label, d.score, slab, f, foot.range_m, foot_m))
         return obs
 
     def _perceive(self, frame: Frame, geo: GeometryEstimate) -> None:
@@ -918,9 +916,11 @@ class Navigator:
         win = (slice(row - k, row + k + 1), slice(col - k, col + k + 1))
         obst = g.obstacle[win].copy()
         rows, cols, ok = g.cells_of(o.points)
-        own = np.zeros(g.shape, dtype=bool)
-        own[rows[ok], cols[ok]] = True
-        obst &= ~cv2.dilate(own[win].astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        rows, cols = rows[ok] - (row - k), cols[ok] - (col - k)
+        inside = (rows >= 0) & (rows <= 2 * k) & (cols >= 0) & (cols <= 2 * k)
+        own = np.zeros(obst.shape, dtype=np.uint8)
+        own[rows[inside], cols[inside]] = 1
+        obst &= ~cv2.dilate(own, np.ones((3, 3), np.uint8)).astype(bool)
         rr, cc = np.nonzero(obst)
         return not bool((np.hypot(rr - k, cc - k) * res <= self.config.local.radius_m).any())
 

@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 
 from ranger.camera import CameraIntrinsics, T_world_cam_from_agent
-from ranger.mapping.ground_contact import GroundContactConfig, lift_by_ground_contact
+from ranger.mapping.ground_contact import (
+    GroundContactConfig,
+    find_floor_contact,
+    stand_on_floor,
+)
 from ranger.mapping.object_map import ObjectMap, ObjectObservation
 
 INTR = CameraIntrinsics.from_hfov(320, 240, 79.0)
@@ -42,41 +46,37 @@ def _box_mask(
 def test_an_object_on_the_floor_is_placed_at_its_contact(dist_m: float, yaw_deg: float) -> None:
     T = T_world_cam_from_agent(0.0, 0.0, math.radians(yaw_deg), 0.0, H_CAM)
     mask = _box_mask(T, dist_m, (-0.3, 0.3), (0.0, 0.8))
-    g = lift_by_ground_contact(mask, 4, INTR, T, 0.0, ON)
+    g = find_floor_contact(mask, INTR, T, 0.0, ON)
     assert g is not None
+    slab = stand_on_floor(mask, g, 4, INTR, T, 0.0)
+    assert slab is not None
     # the face's foot is seen along a slanted ray: the contact lies on the face, a bit
     # off its centre line, so range and points agree with the face to a few percent
-    foot = np.median(g.points_world[g.points_world[:, 2] < 0.1], axis=0)
+    foot = np.median(slab[slab[:, 2] < 0.1], axis=0)
     assert abs(foot[0] - dist_m) < 0.03 * dist_m
-    assert np.all(np.abs(g.points_world[:, 0] - dist_m) < 0.05 * dist_m + 0.05)
-    assert g.points_world[:, 2].min() >= 0.0
-    assert abs(g.points_world[:, 2].max() - 0.8) < 0.08
+    assert np.all(np.abs(slab[:, 0] - dist_m) < 0.05 * dist_m + 0.05)
+    assert slab[:, 2].min() >= 0.0
+    assert abs(slab[:, 2].max() - 0.8) < 0.08
     assert abs(g.range_m - math.hypot(foot[0], foot[1])) < 0.05
 
 
 def test_contact_that_is_not_seen_gives_nothing() -> None:
     T = T_world_cam_from_agent(0.0, 0.0, 0.0, 0.0, H_CAM)
     # too close: its foot is below the image's bottom edge
-    assert (
-        lift_by_ground_contact(_box_mask(T, 0.9, (-0.3, 0.3), (0.0, 0.8)), 4, INTR, T, 0.0, ON)
-        is None
-    )
+    assert find_floor_contact(_box_mask(T, 0.9, (-0.3, 0.3), (0.0, 0.8)), INTR, T, 0.0, ON) is None
     # a picture on the wall: its lowest pixel is above the horizon
-    assert (
-        lift_by_ground_contact(_box_mask(T, 3.0, (-0.3, 0.3), (1.0, 1.4)), 4, INTR, T, 0.0, ON)
-        is None
-    )
+    assert find_floor_contact(_box_mask(T, 3.0, (-0.3, 0.3), (1.0, 1.4)), INTR, T, 0.0, ON) is None
     # far away: the contact is believed only within max_range_m
     far = _box_mask(T, 7.0, (-0.5, 0.5), (0.0, 0.8))
-    assert far.any() and lift_by_ground_contact(far, 4, INTR, T, 0.0, ON) is None
-    assert lift_by_ground_contact(np.zeros((240, 320), bool), 4, INTR, T, 0.0, ON) is None
+    assert far.any() and find_floor_contact(far, INTR, T, 0.0, ON) is None
+    assert find_floor_contact(np.zeros((240, 320), bool), INTR, T, 0.0, ON) is None
 
 
 def test_a_scaled_mask_gives_the_same_contact() -> None:
     T = T_world_cam_from_agent(0.0, 0.0, 0.0, 0.0, H_CAM)
     big = CameraIntrinsics.from_hfov(640, 480, 79.0)
     mask = _box_mask(T, 3.0, (-0.3, 0.3), (0.0, 0.8))  # at 320x240, camera at 640x480
-    g = lift_by_ground_contact(mask, 4, big, T, 0.0, ON)
+    g = find_floor_contact(mask, big, T, 0.0, ON)
     assert g is not None and abs(g.range_m - 3.0) < 0.1
 
 

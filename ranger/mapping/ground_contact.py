@@ -47,28 +47,28 @@ class GroundContactConfig:
     max_close_rounds: int = 2
 
 
-@dataclass(frozen=True, eq=False)
-class GroundContact:
-    """A detection placed by its floor contact: world points (N, 3) of its slab and the
-    horizontal range (meters) from the camera to the contact point."""
+@dataclass(frozen=True)
+class FloorContact:
+    """Where a detection's mask meets the floor: horizontal range (meters) from the camera,
+    and the contact's depth along the optical axis (meters), at which its slab stands."""
 
-    points_world: np.ndarray
     range_m: float
+    depth_m: float
 
 
-def lift_by_ground_contact(
+def find_floor_contact(
     mask: np.ndarray,
-    stride: int,
     intrinsics: CameraIntrinsics,
     T_world_cam: np.ndarray,
     floor_z_m: float,
     config: GroundContactConfig,
-) -> GroundContact | None:
-    """Points of a detection stood on the floor, or None when its contact is not seen.
+) -> FloorContact | None:
+    """Where the ray through the mask's lowest pixel meets the floor, or None when the
+    contact is not seen (cut off by the image's bottom edge, at or above the horizon, or
+    outside min_range_m..max_range_m).
 
     Args:
         mask: (H, W) bool detection mask at camera resolution (or a scaled copy).
-        stride: the slab has a point every stride camera pixels.
         intrinsics: the camera.
         T_world_cam: (4, 4) camera-to-world pose, world z up (meters).
         floor_z_m: height of the floor in the world frame.
@@ -88,14 +88,28 @@ def lift_by_ground_contact(
     ray_cam = np.array(
         [(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, 1]
     )
-    R, C = T_world_cam[:3, :3], T_world_cam[:3, 3]
-    ray_w = R @ ray_cam
+    ray_w = T_world_cam[:3, :3] @ ray_cam
     if ray_w[2] >= -1e-6:
         return None  # at or above the horizon: it never meets the floor
-    z_cam = (floor_z_m - C[2]) / ray_w[2]  # depth along the optical axis (ray has z = 1)
-    range_m = float(z_cam * np.hypot(ray_w[0], ray_w[1]))
+    depth_m = float((floor_z_m - T_world_cam[2, 3]) / ray_w[2])  # the ray has z = 1
+    range_m = float(depth_m * np.hypot(ray_w[0], ray_w[1]))
     if not config.min_range_m <= range_m <= config.max_range_m:
         return None
+    return FloorContact(range_m, depth_m)
+
+
+def stand_on_floor(
+    mask: np.ndarray,
+    contact: FloorContact,
+    stride: int,
+    intrinsics: CameraIntrinsics,
+    T_world_cam: np.ndarray,
+    floor_z_m: float,
+) -> np.ndarray | None:
+    """World points (N, 3) of the mask stood up as a vertical slab at the contact's depth,
+    a point every stride camera pixels; None when no mask pixel is above the floor."""
+    sy = intrinsics.height / mask.shape[0]
+    sx = intrinsics.width / mask.shape[1]
     # camera pixels every stride, at the centres of the stride cells, looked up in the mask
     gv = np.arange(stride // 2, intrinsics.height, stride)
     gu = np.arange(stride // 2, intrinsics.width, stride)
@@ -110,9 +124,7 @@ def lift_by_ground_contact(
         return None
     pu = (gu[gc] + 0.5 - intrinsics.cx) / intrinsics.fx
     pv = (gv[gr] + 0.5 - intrinsics.cy) / intrinsics.fy
-    pts_cam = np.stack([pu, pv, np.ones_like(pu)], 1) * z_cam
-    pts = pts_cam @ R.T + C
+    pts_cam = np.stack([pu, pv, np.ones_like(pu)], 1) * contact.depth_m
+    pts = pts_cam @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
     pts = pts[pts[:, 2] >= floor_z_m]  # pixels below the contact row lie under the floor
-    if len(pts) == 0:
-        return None
-    return GroundContact(pts, range_m)
+    return pts if len(pts) else None

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -235,7 +235,7 @@ class ObjectMap:
             if len(pts) < c.min_points:
                 ids.append(-1)
                 continue
-            obs = ObjectObservation(obs.label, obs.score, pts, obs.feature, obs.contact_range_m)
+            obs = replace(obs, points_world=pts)
             best = self._best_match(obs)
             if best is None:
                 ids.append(self._add(obs, Counter({obs.label: 1}), 1, step))
