@@ -24,6 +24,7 @@ from ranger.geometry.base import (
     GeometryEstimate,
     PointMap,
 )
+from ranger.mapping.floor_scan import FloorScanConfig, floor_scan
 from ranger.mapping.grids import GridConfig, OccupancyGrids
 from ranger.mapping.ground_contact import (
     GroundContactConfig,
@@ -39,7 +40,14 @@ from ranger.mapping.object_map import (
 )
 from ranger.mapping.value_map import ValueMap
 from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
-from ranger.perception.base import BatchDetector, Detection, Detector, Embedder, Segmenter
+from ranger.perception.base import (
+    BatchDetector,
+    Detection,
+    Detector,
+    Embedder,
+    FloorSegmenter,
+    Segmenter,
+)
 from ranger.planning.fmm import FMMPlanner, LocalPlannerConfig, Pose2D, turn_toward
 from ranger.planning.high_level import (
     HierarchicalPlanner,
@@ -205,6 +213,7 @@ class NavigatorConfig:
     place: PlaceIndexConfig = field(default_factory=PlaceIndexConfig)
     attach: AttachConfig = field(default_factory=AttachConfig)
     contact: GroundContactConfig = field(default_factory=GroundContactConfig)
+    floor_scan: FloorScanConfig = field(default_factory=FloorScanConfig)
 
 
 class Navigator:
@@ -223,13 +232,20 @@ class Navigator:
         embedder: Embedder,
         config: NavigatorConfig | None = None,
         intrinsics: CameraIntrinsics | None = None,
+        floor: FloorSegmenter | None = None,
     ) -> None:
         self.env = env
         self.geometry = geometry
         self.detector = detector
         self.segmenter = segmenter
         self.embedder = embedder
+        self.floor = floor
         self.config = config or NavigatorConfig()
+        if self.config.floor_scan.enabled and floor is None:
+            raise ValueError(
+                "the configuration enables the floor scan but no floor segmenter was given "
+                "(pass floor=..., or set floor_scan.enabled=False)"
+            )
         intr = intrinsics or env.intrinsics
         if intr is None:
             raise ValueError(
@@ -331,6 +347,16 @@ class Navigator:
             )
         pose = Pose2D.from_T_world_cam(geo.T_world_cam)
         self.grids.integrate(geo)
+        if self.floor is not None and self.config.floor_scan.enabled and geo.tracking_ok:
+            # a lost frame's pose is only a prediction: its scan would draw walls askew
+            scan = floor_scan(
+                self.floor.segment_floor(frame),
+                self.intrinsics,
+                geo.T_world_cam,
+                geo.floor_z_m,
+                self.config.floor_scan,
+            )
+            self.grids.integrate_floor_scan(scan)
         self.grids.mark_footprint(pose.x_m, pose.y_m, self.config.local.radius_m)
         if self._last_action == Action.MOVE_FORWARD and not geo.moved:
             self.grids.mark_blocked_ahead(

@@ -9,6 +9,8 @@
   the floor, plane-sweep depth; geometry/rgb/) with the full planner; perception from the
   simulator's semantic sensor.
 - ``rgb-nearest-frontier``: the same with nearest-frontier exploration.
+- ``rgb-floor-scan``: ``rgb`` plus the floor scan (mapping/floor_scan.py): free floor and
+  obstacles' feet from the simulator's floor mask (with its noise model) in every frame.
 - ``rgb-dead-reckoning``: the commanded actions integrated with no visual correction
   (ablation of the tracking; depth still from the plane sweep).
 - ``paper``: true depth + pose with the paper's perception models (GroundingDINO-tiny,
@@ -93,13 +95,15 @@ _PAPER = replace(
 )
 
 
-def _monocular(nav: NavigatorConfig) -> NavigatorConfig:
+def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfig:
     """A navigator configuration for RGB-only geometry. Monocular depth is noisier than a
     depth sensor: a thicker floor band, more hits per obstacle cell, a shorter range (depth
     error grows with the square of the distance), a detection's points kept near its median
     depth, and objects (mapped from the near surface that monocular depth sees) approached
     a bit closer; detections with too little trusted depth (turning in place gives none) are
-    placed by where they touch the floor."""
+    placed by where they touch the floor. floor_scan: the floor seen in each image column
+    also maps free space and obstacles' feet (needs a floor segmenter, which the simulator's
+    semantic sensor has and the model presets do not yet)."""
     return replace(
         nav,
         grid=replace(
@@ -112,6 +116,7 @@ def _monocular(nav: NavigatorConfig) -> NavigatorConfig:
         settings=replace(nav.settings, mask_depth_band=0.2),
         planner=replace(nav.planner, approach_m=0.6),
         contact=replace(nav.contact, enabled=True),
+        floor_scan=replace(nav.floor_scan, enabled=floor_scan),
     )
 
 
@@ -145,6 +150,13 @@ PRESETS: Mapping[str, Preset] = MappingProxyType(
             navigator=replace(
                 _RGB, planner=replace(_RGB.planner, frontier_choice=FrontierChoice.NEAREST)
             ),
+        ),
+        "rgb-floor-scan": Preset(
+            "rgb-floor-scan",
+            "RGB-only geometry plus the floor scan (free floor and obstacles' feet from a "
+            "floor mask in every frame), full planner",
+            GeometryKind.RGB,
+            navigator=_monocular(_BASE, floor_scan=True),
         ),
         "rgb-dead-reckoning": Preset(
             "rgb-dead-reckoning",
@@ -235,7 +247,13 @@ def build_sim_navigator(
         perception = build_perception(preset, env, text, seed)
     cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
     return Navigator(
-        env, geometry, perception.detector, perception.segmenter, perception.embedder, cfg
+        env,
+        geometry,
+        perception.detector,
+        perception.segmenter,
+        perception.embedder,
+        cfg,
+        floor=perception.floor,
     )
 
 
@@ -276,7 +294,14 @@ def build_robot_navigator(
         )
     cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
     return Navigator(
-        env, geometry, perception.detector, perception.segmenter, perception.embedder, cfg, intr
+        env,
+        geometry,
+        perception.detector,
+        perception.segmenter,
+        perception.embedder,
+        cfg,
+        intr,
+        floor=perception.floor,
     )
 
 

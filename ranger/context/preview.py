@@ -108,7 +108,8 @@ def build_prior(
         geometry: the video's geometry; default a fresh one of the navigator's kind
             (VideoGeometry), for a camera level at pitch_deg and camera_height_m high
             (default the robot's).
-        perception: default the navigator's detector, segmenter and embedder.
+        perception: default the navigator's detector, segmenter, embedder and floor
+            segmenter.
         progress: progress(frames_read, frames_announced) after each processed frame.
     """
     t0 = time.perf_counter()
@@ -120,6 +121,7 @@ def build_prior(
     det = perception.detector if perception else navigator.detector
     seg = perception.segmenter if perception else navigator.segmenter
     emb = perception.embedder if perception else navigator.embedder
+    floor = perception.floor if perception else navigator.floor
     nav: Navigator | None = None
     for frame in frames if frames is not None else video:
         if cancel is not None and cancel.is_set():
@@ -134,7 +136,9 @@ def build_prior(
                         "video does not have; use an RGB preset (or pass the video's geometry)"
                     )
                 geo = navigator.geometry.for_video(intr, h, math.radians(pitch_deg))
-            nav = Navigator(_VideoCamera(intr, h), geo, det, seg, emb, navigator.config, intr)
+            nav = Navigator(
+                _VideoCamera(intr, h), geo, det, seg, emb, navigator.config, intr, floor=floor
+            )
         nav.ingest(frame)
         if progress is not None:
             progress(video.frames_read, video.announced)

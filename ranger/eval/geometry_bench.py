@@ -164,6 +164,7 @@ def run_geometry_bench(
                 perception.segmenter,
                 perception.embedder,
                 replace(driver.navigator, settings=replace(driver.navigator.settings, seed=seed)),
+                floor=perception.floor,
             )
             nav.find(cfg.query or ep.category.replace("_", " "), cfg.max_steps)
             truth = np.asarray(shadow.truth)

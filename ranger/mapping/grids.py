@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ranger.geometry.base import CONFIDENCE_THRESHOLD, GeometryEstimate
+from ranger.mapping.floor_scan import FloorScan
 
 
 @dataclass(frozen=True)
@@ -21,7 +22,9 @@ class GridConfig:
     obstacle_band_m: heights above the floor that block the robot; floor_tolerance_m:
     points this close to the floor are floor; min_hits: points needed to call a cell an
     obstacle; max_range_m: farther points are ignored; frontier_min_cells: smaller
-    frontier clusters are dropped."""
+    frontier clusters are dropped; floor_min_hits: floor scans (mapping/floor_scan.py) that
+    must end in a cell, and at least half as many as passed through it, to make it an
+    obstacle."""
 
     resolution_m: float = 0.05
     size_m: float = 40.0
@@ -30,6 +33,7 @@ class GridConfig:
     min_hits: int = 2
     max_range_m: float = 5.0
     frontier_min_cells: int = 6
+    floor_min_hits: int = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +59,9 @@ class OccupancyGrids:
         half = n * config.resolution_m / 2
         self.origin_xy = (center_xy[0] - half, center_xy[1] - half)
         self.obstacle_hits = np.zeros(self.shape, dtype=np.int32)
+        # floor scans: how often one ended in a cell (an obstacle's foot) or passed through it
+        self.floor_hits = np.zeros(self.shape, dtype=np.int32)
+        self.floor_passes = np.zeros(self.shape, dtype=np.int32)
         self.explored = np.zeros(self.shape, dtype=bool)
         self.known_free = np.zeros(self.shape, dtype=bool)
         self.blocked = np.zeros(self.shape, dtype=bool)  # from collisions
@@ -125,10 +132,11 @@ class OccupancyGrids:
     # -- maps ----------------------------------------------------------------------------
     @property
     def obstacle(self) -> np.ndarray:
-        """Cells hit min_hits times by the robot's own points, marked by a collision, or hit
-        min_hits times in a prior map and not seen free by the robot."""
+        """Cells hit min_hits times by the robot's own points, marked by a collision, where
+        floor scans ended often enough (see floor_obstacle), or hit min_hits times in a prior
+        map and not seen free by the robot."""
         k = self.config.min_hits
-        own = (self.obstacle_hits >= k) | self.blocked
+        own = (self.obstacle_hits >= k) | self.blocked | self.floor_obstacle
         if not self.has_prior:
             return own
         if self._seen_free is None or self._seen_free[0] != self.version:
@@ -137,6 +145,14 @@ class OccupancyGrids:
             inner = cv2.erode(self.known_free.astype(np.uint8), np.ones((5, 5), np.uint8))
             self._seen_free = (self.version, inner.astype(bool))
         return own | ((self.prior_hits >= k) & ~self._seen_free[1])
+
+    @property
+    def floor_obstacle(self) -> np.ndarray:
+        """Cells where floor scans ended at least floor_min_hits times and at least half as
+        often as scans passed through them (a boundary error that one frame made is
+        outvoted by the frames that saw floor there)."""
+        h = self.floor_hits
+        return (h >= self.config.floor_min_hits) & (2 * h >= self.floor_passes)
 
     @property
     def free(self) -> np.ndarray:
@@ -196,7 +212,6 @@ class OccupancyGrids:
         obstacle (or up to the obstacle itself when no floor shows in that column). Only
         adjacent columns that both saw something are joined (one triangle each), so space
         hidden between columns (beyond a door jamb, behind a sofa) stays unknown."""
-        c = self.config
         d2 = np.hypot(pw[..., 0] - cam[0], pw[..., 1] - cam[1])
         cols = np.arange(d2.shape[1])
         band_d = np.where(in_band, d2, np.inf)
@@ -211,12 +226,21 @@ class OccupancyGrids:
         wall_only = ~valid & np.isfinite(obst_d)
         end[wall_only] = pw[obst_idx[wall_only], cols[wall_only], :2]
         valid |= wall_only
+        fan = self._fill_fan(cam[:2], end, valid)
+        if fan is not None:
+            self._add_free(*fan)
+
+    def _fill_fan(
+        self, cam_xy: np.ndarray, end: np.ndarray, valid: np.ndarray
+    ) -> tuple[np.ndarray, int, int] | None:
+        """The triangles from the camera to each pair of adjacent valid ray ends, as a mask
+        over rows r0.. and columns c0.. of the grid (None when there are none)."""
         pairs = np.flatnonzero(valid[:-1] & valid[1:])
         if len(pairs) == 0:
-            return
-        r = c.resolution_m
+            return None
+        r = self.config.resolution_m
         # fillPoly pixel centres sit on integers; cell (i, j) has its centre at (j + 0.5) r
-        cam_px = (cam[:2] - np.asarray(self.origin_xy)) / r - 0.5
+        cam_px = (np.asarray(cam_xy) - np.asarray(self.origin_xy)) / r - 0.5
         end_px = (end - np.asarray(self.origin_xy)) / r - 0.5
         tris = np.stack(
             [np.broadcast_to(cam_px, (len(pairs), 2)), end_px[pairs], end_px[pairs + 1]], 1
@@ -226,15 +250,41 @@ class OccupancyGrids:
         hi = np.minimum(tris.reshape(-1, 2).max(axis=0), [self.shape[1] - 1, self.shape[0] - 1])
         (c0, r0), (c1, r1) = lo, hi
         if c1 < c0 or r1 < r0:
-            return
+            return None
         mask = np.zeros((r1 - r0 + 1, c1 - c0 + 1), dtype=np.uint8)
         # one call per triangle: fillPoly on overlapping polygons fills by parity (holes)
         for tri in tris - lo:
             cv2.fillConvexPoly(mask, tri, 1)
-        fan = mask.astype(bool)
+        return mask.astype(bool), int(r0), int(c0)
+
+    def _add_free(self, fan: np.ndarray, r0: int, c0: int) -> None:
+        r1, c1 = r0 + fan.shape[0] - 1, c0 + fan.shape[1] - 1
         self.known_free[r0 : r1 + 1, c0 : c1 + 1] |= fan
         self.explored[r0 : r1 + 1, c0 : c1 + 1] |= fan
-        self._grow(int(r0), int(c0), int(r1), int(c1))
+        self._grow(r0, c0, r1, c1)
+
+    def integrate_floor_scan(self, scan: FloorScan) -> None:
+        """Add a floor scan: free floor up to each ray's end (a cell short of an obstacle's
+        foot), a hit where a ray ended at one, a pass in every free cell."""
+        cam = np.asarray(scan.cam_xy, dtype=np.float64)
+        d = scan.end_xy - cam[None, :]
+        n = np.linalg.norm(d, axis=1, keepdims=True)
+        short = np.where(scan.hit[:, None], np.maximum(n - self.config.resolution_m, 0.0), n)
+        end = cam[None, :] + d * short / np.maximum(n, 1e-9)
+        fan = self._fill_fan(cam, end, scan.valid)
+        if fan is not None:
+            mask, r0, c0 = fan
+            self.floor_passes[r0 : r0 + mask.shape[0], c0 : c0 + mask.shape[1]] += mask
+            self._add_free(mask, r0, c0)
+        rows, cols, inside = self.cells_of(scan.end_xy[scan.hit])
+        if inside.any():
+            np.add.at(self.floor_hits, (rows[inside], cols[inside]), 1)
+            self._grow(
+                int(rows[inside].min()),
+                int(cols[inside].min()),
+                int(rows[inside].max()),
+                int(cols[inside].max()),
+            )
 
     def mark_footprint(self, x_m: float, y_m: float, radius_m: float) -> None:
         """The robot stands here: its footprint is free and explored."""
@@ -251,6 +301,7 @@ class OccupancyGrids:
         self.known_free[win] |= fp
         self.explored[win] |= fp
         self.blocked[win] &= ~fp
+        self.floor_hits[win][fp] = 0  # the robot stands here: no obstacle's foot
         # the centre's path since the last pose: physically traversible whatever the map says
         if (
             self._last_cell is not None

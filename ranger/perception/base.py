@@ -64,13 +64,22 @@ class Embedder(Protocol):
         ...
 
 
+class FloorSegmenter(Protocol):
+    """Image -> where the floor is: an (H, W) boolean mask (any resolution; the navigator
+    samples it at the camera's). Feeds the floor scan (mapping/floor_scan.py)."""
+
+    def segment_floor(self, frame: Frame) -> np.ndarray: ...
+
+
 @dataclass(frozen=True)
 class Perception:
-    """The three perception parts a navigator is built from."""
+    """The perception parts a navigator is built from (floor: optional, for the floor
+    scan of RGB-only presets)."""
 
     detector: Detector
     segmenter: Segmenter
     embedder: Embedder
+    floor: FloorSegmenter | None = None
 
 
 def normalize(v: np.ndarray) -> np.ndarray:

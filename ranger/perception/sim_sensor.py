@@ -15,6 +15,13 @@ Detector noise model (seeded, per visible instance of a grounded category):
   category over a random part of the view.
 - *box jitter*: each coordinate moves by N(0, box_jitter_frac * box size).
 
+Floor masks (SimFloorSegmenter, for the floor scan of RGB-only presets): the floor's pixels
+from the instance image, each column shifted up or down by a smooth random offset
+(N(0, boundary_sigma_px) at 480 rows, correlated over about boundary_corr_frac of the
+width; a segmenter's boundary error: down puts an obstacle's foot nearer, up farther), and
+with probability dropout_prob per frame a band of dropout_width_frac of the columns loses
+its floor (a glare or dark patch the segmenter misses).
+
 Embeddings: texts through MiniLM (text_encoder.py). The embedding of an image region is
 the area-weighted mean of the MiniLM embeddings of the category names visible in it
 (from the instance image), renormalised; for whole views, walls, floor and ceiling count as
@@ -315,10 +322,51 @@ class SimEmbedder:
 
 
 @dataclass(frozen=True)
+class SimFloorNoise:
+    """Noise of the simulated floor segmenter (see the module docstring)."""
+
+    boundary_sigma_px: float = 2.0
+    boundary_corr_frac: float = 0.1
+    dropout_prob: float = 0.1
+    dropout_width_frac: float = 0.15
+
+
+class SimFloorSegmenter:
+    """The floor's pixels from the semantic sensor, with SimFloorNoise (seeded)."""
+
+    def __init__(self, privileged: SimView, noise: SimFloorNoise, seed: int = 0) -> None:
+        self._sem = _Semantics(privileged)
+        self._noise = noise
+        self._rng = np.random.default_rng(seed)
+        self._floor = np.array([c == "floor" for c in ALL_CATEGORIES])
+
+    def segment_floor(self, frame: Frame) -> np.ndarray:
+        inst, _ = self._sem.instances(frame)
+        cats = np.where(inst >= 0, self._sem.instance_category[np.maximum(inst, 0)], -1)
+        floor = np.where(cats >= 0, self._floor[np.maximum(cats, 0)], False)
+        H, W = floor.shape
+        n = self._noise
+        if n.boundary_sigma_px > 0:
+            # white noise smoothed over the correlation width, rescaled to the sigma
+            k = max(1, int(n.boundary_corr_frac * W))
+            white = self._rng.normal(size=W + 2 * k)
+            smooth = np.convolve(white, np.ones(k) / math.sqrt(k), mode="same")[k : k + W]
+            shift = np.rint(smooth * n.boundary_sigma_px * H / 480.0).astype(np.int64)
+            rows = np.clip(np.arange(H)[:, None] + shift[None, :], 0, H - 1)
+            floor = floor[rows, np.arange(W)[None, :]]
+        if self._rng.random() < n.dropout_prob:
+            w = max(1, int(n.dropout_width_frac * W))
+            x0 = int(self._rng.integers(0, W - w + 1))
+            floor[:, x0 : x0 + w] = False
+        return floor
+
+
+@dataclass(frozen=True)
 class SimPerceptionConfig:
-    """The simulator's semantic sensor as the perception ("sim"): its noise model."""
+    """The simulator's semantic sensor as the perception ("sim"): its noise models."""
 
     noise: SimDetectorNoise = field(default_factory=SimDetectorNoise)
+    floor_noise: SimFloorNoise = field(default_factory=SimFloorNoise)
 
     def setup(self, privileged: SimView, text: MiniLMTextEncoder, seed: int = 0) -> Perception:
         """Detector, segmenter and embedder bound to one simulator."""
@@ -326,4 +374,5 @@ class SimPerceptionConfig:
             SimSemanticDetector(privileged, text, self.noise, seed=seed),
             SimMaskSegmenter(privileged),
             SimEmbedder(privileged, text),
+            SimFloorSegmenter(privileged, self.floor_noise, seed=seed + 7919),
         )
