@@ -338,12 +338,12 @@ class SimFloorSegmenter:
         self._sem = _Semantics(privileged)
         self._noise = noise
         self._rng = np.random.default_rng(seed)
-        self._floor = np.array([c == "floor" for c in ALL_CATEGORIES])
+        # per instance: whether it is floor
+        self._is_floor = self._sem.instance_category == ALL_CATEGORIES.index("floor")
 
     def segment_floor(self, frame: Frame) -> np.ndarray:
         inst, _ = self._sem.instances(frame)
-        cats = np.where(inst >= 0, self._sem.instance_category[np.maximum(inst, 0)], -1)
-        floor = np.where(cats >= 0, self._floor[np.maximum(cats, 0)], False)
+        floor = (inst >= 0) & self._is_floor[np.maximum(inst, 0)]
         H, W = floor.shape
         n = self._noise
         if n.boundary_sigma_px > 0:
