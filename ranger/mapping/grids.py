@@ -72,6 +72,7 @@ class OccupancyGrids:
         # them (furniture moved since the video, depth noise in a monocular video map)
         self.prior_hits = np.zeros(self.shape, dtype=np.int32)
         self._seen_free: tuple[int, np.ndarray] | None = None
+        self._floor_obstacle: tuple[int, np.ndarray] | None = None
         self.has_prior = False
         self._last_cell: tuple[int, int] | None = None
         self.version = 0  # bumped on every change; caches key on it
@@ -151,8 +152,12 @@ class OccupancyGrids:
         """Cells where floor scans ended at least floor_min_hits times and at least half as
         often as scans passed through them (a boundary error that one frame made is
         outvoted by the frames that saw floor there)."""
-        h = self.floor_hits
-        return (h >= self.config.floor_min_hits) & (2 * h >= self.floor_passes)
+        # read several times per step (obstacle, free, clearance, frontiers): once per change
+        if self._floor_obstacle is None or self._floor_obstacle[0] != self.version:
+            h = self.floor_hits
+            ob = (h >= self.config.floor_min_hits) & (2 * h >= self.floor_passes)
+            self._floor_obstacle = (self.version, ob)
+        return self._floor_obstacle[1]
 
     @property
     def free(self) -> np.ndarray:
