@@ -46,6 +46,7 @@ from ranger.perception.base import (
     Detector,
     Embedder,
     FloorSegmenter,
+    Perception,
     Segmenter,
 )
 from ranger.planning.fmm import FMMPlanner, LocalPlannerConfig, Pose2D, turn_toward
@@ -265,6 +266,28 @@ class Navigator:
             else np.zeros((0, embedder.dim))
         )
         self.reset()
+
+    @classmethod
+    def with_perception(
+        cls,
+        env: Environment,
+        geometry: GeometryBackend,
+        perception: Perception,
+        config: NavigatorConfig | None = None,
+        intrinsics: CameraIntrinsics | None = None,
+    ) -> Navigator:
+        """A navigator whose detector, segmenter, embedder and floor segmenter are
+        perception's."""
+        return cls(
+            env,
+            geometry,
+            perception.detector,
+            perception.segmenter,
+            perception.embedder,
+            config,
+            intrinsics,
+            floor=perception.floor,
+        )
 
     # -- state ---------------------------------------------------------------------------
     def reset(self) -> None:

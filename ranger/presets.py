@@ -246,15 +246,7 @@ def build_sim_navigator(
     if perception is None or isinstance(preset.perception, SimPerceptionConfig):
         perception = build_perception(preset, env, text, seed)
     cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
-    return Navigator(
-        env,
-        geometry,
-        perception.detector,
-        perception.segmenter,
-        perception.embedder,
-        cfg,
-        floor=perception.floor,
-    )
+    return Navigator.with_perception(env, geometry, perception, cfg)
 
 
 def build_robot_navigator(
@@ -293,16 +285,7 @@ def build_robot_navigator(
             f"preset {preset.name!r} needs depth and odometry from the robot; use an RGB preset such as 'paper-rgb' for a camera-only robot"
         )
     cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
-    return Navigator(
-        env,
-        geometry,
-        perception.detector,
-        perception.segmenter,
-        perception.embedder,
-        cfg,
-        intr,
-        floor=perception.floor,
-    )
+    return Navigator.with_perception(env, geometry, perception, cfg, intr)
 
 
 class SimVideoAdapter:

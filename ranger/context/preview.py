@@ -118,10 +118,10 @@ def build_prior(
         raise VideoError(f"camera_height_m must be within 0.05..3 m, got {h}")
     if not -60.0 <= pitch_deg <= 60.0:
         raise VideoError(f"pitch_deg must be within -60..60, got {pitch_deg}")
-    det = perception.detector if perception else navigator.detector
-    seg = perception.segmenter if perception else navigator.segmenter
-    emb = perception.embedder if perception else navigator.embedder
-    floor = perception.floor if perception else navigator.floor
+    if perception is None:
+        perception = Perception(
+            navigator.detector, navigator.segmenter, navigator.embedder, navigator.floor
+        )
     nav: Navigator | None = None
     for frame in frames if frames is not None else video:
         if cancel is not None and cancel.is_set():
@@ -136,8 +136,8 @@ def build_prior(
                         "video does not have; use an RGB preset (or pass the video's geometry)"
                     )
                 geo = navigator.geometry.for_video(intr, h, math.radians(pitch_deg))
-            nav = Navigator(
-                _VideoCamera(intr, h), geo, det, seg, emb, navigator.config, intr, floor=floor
+            nav = Navigator.with_perception(
+                _VideoCamera(intr, h), geo, perception, navigator.config, intr
             )
         nav.ingest(frame)
         if progress is not None:

@@ -157,14 +157,11 @@ def run_geometry_bench(
             }
             shadow = _Shadow(env, backends)
             perception = build_perception(driver, env, text, seed)
-            nav = Navigator(
+            nav = Navigator.with_perception(
                 shadow,
                 PrivilegedGeometry(env.privileged, env.intrinsics, driver.geometry_config),
-                perception.detector,
-                perception.segmenter,
-                perception.embedder,
+                perception,
                 replace(driver.navigator, settings=replace(driver.navigator.settings, seed=seed)),
-                floor=perception.floor,
             )
             nav.find(cfg.query or ep.category.replace("_", " "), cfg.max_steps)
             truth = np.asarray(shadow.truth)
