@@ -92,8 +92,9 @@ def test_semantic_sensor(world: SimWorld, text: MiniLMTextEncoder) -> None:
             marks=pytest.mark.xfail(
                 strict=True,
                 reason="known defect: from this start the floor-scan preset detects the bed "
-                "but never arrives (the goal turns unreachable, then fails verification "
-                "while cut off at close range)",
+                "but never arrives (its first bed object stops matching the goal, then fails "
+                "verification while cut off at close range; a second bed object's depth "
+                "points lie ~2 m beyond the real bed, and the way to them is given up)",
             ),
         )
         if n == "rgb-floor-scan"
