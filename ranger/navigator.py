@@ -995,6 +995,7 @@ class Navigator:
                 Mode.NAVIGATE,
                 self.config.planner.approach_m,
                 self.local.standable(self.grids),
+                self.config.planner.own_margin_m,
             )
         return None
 

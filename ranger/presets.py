@@ -114,7 +114,13 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
             max_range_m=4.0,
         ),
         settings=replace(nav.settings, mask_depth_band=0.2),
-        planner=replace(nav.planner, approach_m=0.6),
+        # the floor scan maps an object's foot as obstacles apart from the points depth
+        # placed on it (a bed's top, a sofa's back): those must not hide it from the approach
+        planner=replace(
+            nav.planner,
+            approach_m=0.6,
+            own_margin_m=0.3 if floor_scan else nav.planner.own_margin_m,
+        ),
         contact=replace(nav.contact, enabled=True),
         floor_scan=replace(nav.floor_scan, enabled=floor_scan),
     )

@@ -24,6 +24,7 @@ from ranger.planning.high_level import (
     disk_mask,
     frontier_value,
 )
+from ranger.presets import get_preset
 
 
 def _grids(size_m: float = 6.0) -> OccupancyGrids:
@@ -335,6 +336,30 @@ def test_approach_cells_see_the_object() -> None:
     standable = g.clearance_m() > 0.21
     boxed = approach_mask(g, pts, 0.8, standable)
     assert boxed[g.to_cell(-0.3, 0.0)] and standable[g.to_cell(-0.3, 0.0)]
+
+
+def test_an_objects_mapped_foot_does_not_hide_it() -> None:
+    """Regression: with the floor scan, a bed's foot is mapped as obstacle cells 0.2 m in
+    front of (and beside) the points depth put on its top; they hid the bed from every cell
+    on its near side, so its only approach cells were behind it (the preset smoke episode
+    never arrived). Obstacles within own_margin_m of an object's points are its own."""
+    g = _grids()
+    _room(g, half=2.5)
+    xs, ys = np.meshgrid(np.linspace(0.5, 1.2, 8), np.linspace(-0.5, 0.5, 11))
+    pts = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.5)], 1)
+    _wall(g, 0.3, -0.7, 0.7)  # the foot in front
+    for y in (-0.7, 0.7):  # and along its sides
+        r, c0 = g.to_cell(0.3, y)
+        _, c1 = g.to_cell(1.4, y)
+        g.obstacle_hits[r, c0 : c1 + 1] = 5
+    g.version += 1
+    front = g.to_cell(-0.1, 0.0)
+    tight = approach_mask(g, pts, 0.8, own_margin_m=0.1)
+    assert tight.any() and not tight[front]
+    assert (g.cells_to_world(np.argwhere(tight))[:, 0] > 0.3).all()  # none in front
+    wide = approach_mask(g, pts, 0.8, own_margin_m=0.3)
+    assert wide[front]
+    assert get_preset("rgb-floor-scan").navigator.planner.own_margin_m == 0.3
 
 
 def test_object_given_up_is_retried_when_seen_close() -> None:

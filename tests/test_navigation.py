@@ -84,24 +84,7 @@ def test_semantic_sensor(world: SimWorld, text: MiniLMTextEncoder) -> None:
         clean.detect(frame, ["bed"])
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(
-            n,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known defect: from this start the floor-scan preset detects the bed "
-                "but never arrives (its first bed object stops matching the goal, then fails "
-                "verification while cut off at close range; a second bed object's depth "
-                "points lie ~2 m beyond the real bed, and the way to them is given up)",
-            ),
-        )
-        if n == "rgb-floor-scan"
-        else n
-        for n in PRESETS
-    ],
-)
+@pytest.mark.parametrize("name", list(PRESETS))
 def test_one_episode_per_preset(
     world: SimWorld,
     text: MiniLMTextEncoder,

@@ -58,7 +58,9 @@ class PlannerConfig:
     to the robot are being explored already; stall_steps: steps without getting 0.25 m
     closer before a target is given up; ban_radius_m: frontiers this close to a banned one
     are banned too; retry_near_m: an object given up for want of progress is tried again
-    when it is detected within this path distance."""
+    when it is detected within this path distance; own_margin_m: obstacles this close to an
+    object's points are its own and do not hide it from an approach cell (a floor scan maps
+    an object's foot apart from the points depth gave it)."""
 
     sigma_obj: float = 0.7
     tau_obs: int = 4
@@ -74,6 +76,7 @@ class PlannerConfig:
     frontier_visited_m: float = 0.3
     stall_steps: int = 25
     ban_radius_m: float = 0.6
+    own_margin_m: float = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,11 +115,12 @@ def approach_mask(
     points: np.ndarray,
     approach_m: float,
     standable: np.ndarray | None = None,
+    own_margin_m: float = 0.1,
 ) -> np.ndarray:
     """Cells within approach_m (2D) of an object's points, from which a straight line of
-    free cells reaches it; with standable (cells the robot can stand on, e.g. reachable
-    ones), only those count. When no such cell sees it (a map still thin there), all cells
-    within approach_m do."""
+    free cells reaches it (obstacle cells within own_margin_m of its points are its own);
+    with standable (cells the robot can stand on, e.g. reachable ones), only those count.
+    When no such cell sees it (a map still thin there), all cells within approach_m do."""
     rows, cols, ok = grids.cells_of(points)
     m = np.zeros(grids.shape, dtype=np.uint8)
     m[rows[ok], cols[ok]] = 1
@@ -128,8 +132,9 @@ def approach_mask(
     sub = 1 - m[r0:r1, c0:c1]
     d = cv2.distanceTransform(sub.astype(np.uint8), cv2.DIST_L2, 5) * grids.config.resolution_m
     near = (d <= approach_m) & (sub > 0)
-    # the object's own cells (and a cell round them) do not hide it
-    own = cv2.dilate(m[r0:r1, c0:c1], np.ones((5, 5), np.uint8)) > 0
+    # the object's own cells (and those round them) do not hide it
+    k = max(1, round(own_margin_m / grids.config.resolution_m))
+    own = cv2.dilate(m[r0:r1, c0:c1], np.ones((2 * k + 1, 2 * k + 1), np.uint8)) > 0
     stand = near if standable is None else near & standable[r0:r1, c0:c1]
     sight = in_sight(grids.obstacle[r0:r1, c0:c1] & ~own, stand, np.argwhere(m[r0:r1, c0:c1]))
     out = np.zeros(grids.shape, dtype=bool)
@@ -165,6 +170,7 @@ def object_target(
     mode: Mode,
     approach_m: float,
     standable: np.ndarray | None = None,
+    own_margin_m: float = 0.1,
 ) -> Target:
     """Approach an object: the cells within approach_m of its points that see it (see
     approach_mask), facing its centre."""
@@ -172,7 +178,7 @@ def object_target(
     return Target(
         mode,
         f"object:{o.id}",
-        approach_mask(grids, o.points, approach_m, standable),
+        approach_mask(grids, o.points, approach_m, standable, own_margin_m),
         (float(c[0]), float(c[1])),
         o.id,
         float(o.confidence),
@@ -257,7 +263,8 @@ class HierarchicalPlanner:
             self._current = None
 
     def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
-        t = object_target(ctx.grids, o, mode, self.config.approach_m, ctx.reachable)
+        c = self.config
+        t = object_target(ctx.grids, o, mode, c.approach_m, ctx.reachable, c.own_margin_m)
         d = ctx.reach[t.goal_mask]
         if d.size == 0 or not np.isfinite(d).any():
             return None
