@@ -112,6 +112,7 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
             floor_tolerance_m=0.08,
             min_hits=3,
             max_range_m=4.0,
+            stood_margin_m=0.06 if floor_scan else None,
         ),
         settings=replace(nav.settings, mask_depth_band=0.2),
         # the floor scan maps an object's foot as obstacles apart from the points depth

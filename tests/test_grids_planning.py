@@ -218,6 +218,70 @@ def test_footprint_at_the_map_edge() -> None:
     assert trav.shape == g.shape
 
 
+def test_where_the_robot_stood_is_no_obstacle() -> None:
+    """With stood_margin_m, depth hits under the body (less the margin for pose error) where
+    the robot stood are no obstacle; the ring beyond stays. Without it (the default) they
+    stay too."""
+    for margin in (None, 0.06):
+        g = OccupancyGrids(GridConfig(size_m=6.0, stood_margin_m=margin), (0.0, 0.0))
+        g.obstacle_hits[:] = 5
+        g.mark_footprint(0.0, 0.0, 0.18)
+        r, c = g.to_cell(0.0, 0.0)
+        rr, cc = np.mgrid[0 : g.shape[0], 0 : g.shape[1]]
+        d = np.hypot(rr - r, cc - c) * g.config.resolution_m
+        if margin is None:
+            assert g.obstacle[d <= 0.18].all()
+        else:
+            assert not g.obstacle[d <= 0.11].any()
+            assert g.obstacle[d >= 0.13].all()
+
+
+def test_a_blocked_move_marks_the_front_arc() -> None:
+    """One cell straight ahead by default; with an arc, the front of the body across it, so
+    that the planner does not steer a few degrees aside and bump into the same wall again."""
+    for arc_deg in (0.0, 90.0):
+        g = _grids()
+        g.mark_blocked_ahead(0.0, 0.0, 0.0, 0.18, math.radians(arc_deg))
+        rows, cols = np.nonzero(g.blocked)
+        xy = g.cells_to_world(np.stack([rows, cols], 1))
+        ang = np.degrees(np.arctan2(xy[:, 1], xy[:, 0]))
+        dist = np.hypot(xy[:, 0], xy[:, 1])
+        assert np.all(np.abs(dist - 0.23) < 0.05)
+        if arc_deg == 0.0:
+            assert len(rows) == 1 and abs(ang[0]) < 10
+        else:
+            assert ang.min() < -40 and ang.max() > 40 and np.all(np.abs(ang) < 50)
+            # no gap the body could steer into: neighbouring marks touch
+            order = np.argsort(ang)
+            gaps = np.hypot(*np.diff(xy[order], axis=0).T)
+            assert gaps.max() <= 1.5 * g.config.resolution_m
+
+
+def test_a_view_with_stronger_depth_evidence() -> None:
+    g = _grids()
+    _room(g, door=True)
+    g.obstacle_hits[g.obstacle_hits == 5] = 50  # walls: many points
+    r, c = g.to_cell(1.5, 0.0)
+    g.obstacle_hits[r - 10 : r + 10, c - 3 : c + 1] = 4  # noise across the door
+    g.floor_hits[g.to_cell(-1.5, 0.0)] = 3  # a floor-scan obstacle
+    g.blocked[g.to_cell(0.0, -1.5)] = True
+    g.version += 1
+    pose = Pose2D(0.0, 0.0, 0.0)
+    planner = FMMPlanner()
+
+    def reachable_frontiers(grids: OccupancyGrids) -> int:
+        reach = planner.reach_field(grids, pose)
+        return sum(
+            np.isfinite(reach[f.cells[:, 0], f.cells[:, 1]]).any() for f in grids.frontiers()
+        )
+
+    assert reachable_frontiers(g) == 0
+    strong = g.with_min_hits(10)
+    assert reachable_frontiers(strong) == 1
+    assert strong.obstacle[g.to_cell(-1.5, 0.0)] and strong.obstacle[g.to_cell(0.0, -1.5)]
+    assert g.config.min_hits == 2 and g.obstacle[r, c - 1]  # the map itself is unchanged
+
+
 def _fan_estimate(distance_m: float, seen: np.ndarray) -> GeometryEstimate:
     """One row of floor points at distance_m over -30..30 degrees; identity pose, so camera
     coordinates are world coordinates here. Columns where `seen` is False are not confident."""

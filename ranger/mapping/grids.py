@@ -6,8 +6,9 @@ with its corner at `origin_xy`. Heights are relative to the floor the geometry r
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -24,7 +25,9 @@ class GridConfig:
     obstacle; max_range_m: farther points are ignored; frontier_min_cells: smaller
     frontier clusters are dropped; floor_min_hits: floor scans (mapping/floor_scan.py) that
     must end in a cell, and at least half as many as passed through it, to make it an
-    obstacle."""
+    obstacle; stood_margin_m: no cell within the body radius less this margin of where the
+    robot has stood is an obstacle (the margin allows for the pose error), None to keep
+    them."""
 
     resolution_m: float = 0.05
     size_m: float = 40.0
@@ -34,6 +37,7 @@ class GridConfig:
     max_range_m: float = 5.0
     frontier_min_cells: int = 6
     floor_min_hits: int = 2
+    stood_margin_m: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,6 +70,7 @@ class OccupancyGrids:
         self.known_free = np.zeros(self.shape, dtype=bool)
         self.blocked = np.zeros(self.shape, dtype=bool)  # from collisions
         self.visited = np.zeros(self.shape, dtype=bool)  # cells the robot's centre has been on
+        self.stood = np.zeros(self.shape, dtype=bool)  # cells under the body where it stood
         # cells a prior map (a contextual video) observed: frontiers look past them first
         self.prior_seen = np.zeros(self.shape, dtype=bool)
         # obstacle hits a prior map gave: what the robot itself sees as free floor overrides
@@ -79,6 +84,16 @@ class OccupancyGrids:
         self._lo = [n, n]  # bounding box (rows, cols) of everything observed so far
         self._hi = [-1, -1]
         self._clearance: tuple[int, np.ndarray] | None = None
+
+    def with_min_hits(self, min_hits: int) -> OccupancyGrids:
+        """A read-only view of this map (the same arrays, as they are now) in which a cell
+        takes min_hits depth points to be an obstacle; floor-scan obstacles and collision
+        marks stay. For planning once more when monocular depth noise, inflated by the
+        body radius, has closed every way out. Make a fresh view after the map changes."""
+        view = copy.copy(self)
+        view.config = replace(self.config, min_hits=min_hits)
+        view._seen_free = view._floor_obstacle = view._clearance = None
+        return view
 
     def _grow(self, r0: int, c0: int, r1: int, c1: int) -> None:
         self._lo = [min(self._lo[0], r0), min(self._lo[1], c0)]
@@ -138,6 +153,8 @@ class OccupancyGrids:
         map and not seen free by the robot."""
         k = self.config.min_hits
         own = (self.obstacle_hits >= k) | self.blocked | self.floor_obstacle
+        if self.config.stood_margin_m is not None:
+            own &= ~self.stood
         if not self.has_prior:
             return own
         if self._seen_free is None or self._seen_free[0] != self.version:
@@ -307,6 +324,11 @@ class OccupancyGrids:
         self.explored[win] |= fp
         self.blocked[win] &= ~fp
         self.floor_hits[win][fp] = 0  # the robot stands here: no obstacle's foot
+        if self.config.stood_margin_m is not None:
+            # nor anything else in the body's height band: depth that put points here was
+            # wrong, and the body radius inflated them round the robot until it was boxed in
+            ks = (radius_m - self.config.stood_margin_m) / r
+            self.stood[win] |= (rr - row) ** 2 + (cc - col) ** 2 <= ks * ks
         # the centre's path since the last pose: physically traversible whatever the map says
         if (
             self._last_cell is not None
@@ -320,13 +342,18 @@ class OccupancyGrids:
         self._last_cell = (row, col)
         self._grow(row - k, col - k, row + k, col + k)
 
-    def mark_blocked_ahead(self, x_m: float, y_m: float, yaw_rad: float, radius_m: float) -> None:
-        """A move was blocked by something unseen: it touches the front of the body."""
+    def mark_blocked_ahead(
+        self, x_m: float, y_m: float, yaw_rad: float, radius_m: float, arc_rad: float = 0.0
+    ) -> None:
+        """A move was blocked by something unseen: it touches the front of the body, straight
+        ahead or, with arc_rad, anywhere within +-arc_rad / 2 of it (all of that is marked)."""
         d = radius_m + self.config.resolution_m
-        row, col = self.to_cell(x_m + d * math.cos(yaw_rad), y_m + d * math.sin(yaw_rad))
-        if 0 <= row < self.shape[0] and 0 <= col < self.shape[1]:
-            self.blocked[row, col] = True
-            self.version += 1
+        n = 1 + 2 * math.ceil(d * arc_rad / 2 / self.config.resolution_m)
+        for a in np.linspace(yaw_rad - arc_rad / 2, yaw_rad + arc_rad / 2, n):
+            row, col = self.to_cell(x_m + d * math.cos(a), y_m + d * math.sin(a))
+            if 0 <= row < self.shape[0] and 0 <= col < self.shape[1]:
+                self.blocked[row, col] = True
+        self.version += 1
 
     def clear_blocked(self) -> int:
         """Forget the collision marks (the vision-made obstacle map stays); returns how many
