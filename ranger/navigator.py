@@ -80,7 +80,15 @@ class NavigatorSettings:
     and turning in place gives none; mask_depth_band: keep only a detection's points within
     this fraction (at least 0.25 m) of its median depth (None keeps all: exact depth);
     max_mark_clears: times per call that a robot boxed in by its own collision marks clears
-    them and tries again (move_base's "clear costmap" recovery)."""
+    them and tries again (move_base's "clear costmap" recovery); stuck_min_hits: when a
+    find() has nothing reachable left, it plans for the rest of the call on a map in which
+    depth obstacles take this many points (OccupancyGrids.with_min_hits) before it gives up
+    (None: it gives up); monocular depth noise, inflated by the body radius, closes
+    doorways, while a real obstacle it then drives at is hit often or bumped into;
+    blocked_arc_deg: a forward move that did not happen marks the front of the body over
+    this arc as obstacle (0: the cell straight ahead). A wall that a pose error moved off the
+    map is met at an angle, and one cell ahead let the planner steer a few degrees aside and
+    bump again, for a hundred steps."""
 
     perceive_every_frame: bool = True
     vocabulary: tuple[str, ...] = ()
@@ -91,6 +99,8 @@ class NavigatorSettings:
     parallax_area_m2: float = 1.5
     mask_depth_band: float | None = None
     max_mark_clears: int = 3
+    stuck_min_hits: int | None = None
+    blocked_arc_deg: float = 0.0
     seed: int = 0
 
 
@@ -318,6 +328,7 @@ class Navigator:
         self._parallax_moves = 0
         self._parallax_turns = 0
         self._forgiven = False
+        self._stuck = False
         self._mark_clears = 0
         self._env_ms = 0.0
 
@@ -383,7 +394,11 @@ class Navigator:
         self.grids.mark_footprint(pose.x_m, pose.y_m, self.config.local.radius_m)
         if self._last_action == Action.MOVE_FORWARD and not geo.moved:
             self.grids.mark_blocked_ahead(
-                pose.x_m, pose.y_m, pose.yaw_rad, self.config.local.radius_m
+                pose.x_m,
+                pose.y_m,
+                pose.yaw_rad,
+                self.config.local.radius_m,
+                math.radians(self.config.settings.blocked_arc_deg),
             )
             self._blocked_in_row += 1
         elif self._last_action == Action.MOVE_FORWARD:
@@ -587,13 +602,15 @@ class Navigator:
         goal_emb: np.ndarray,
         reach: np.ndarray,
         value: ValueMap | None = None,
+        grids: OccupancyGrids | None = None,
     ) -> PlanContext:
         value = value or self._value
-        assert self.grids is not None and value is not None
+        grids = grids or self.grids
+        assert grids is not None and value is not None
         objs = list(self.objects)
         # the best the goal can match anything the detector is prompted with (1.0 for a vocabulary word)
         best = float((self._vocab_emb @ goal_emb).max()) if len(self._vocab_emb) else 1.0
-        return PlanContext(self.grids, objs, goal_emb, best, value.values(objs), reach, self.steps)
+        return PlanContext(grids, objs, goal_emb, best, value.values(objs), reach, self.steps)
 
     def _new_value_map(self, goal_embedding: np.ndarray) -> ValueMap:
         """A value map for a goal over every keyframe in memory."""
@@ -707,6 +724,7 @@ class Navigator:
             self._cancel.clear()
             cancel = self._cancel
         self._forgiven = False
+        self._stuck = False
         self._mark_clears = 0
         if self.grids is None:
             self._observe()
@@ -791,21 +809,22 @@ class Navigator:
             )
         fixed_target = self._fixed_target(fixed) if goal_emb is None else None
         include = fixed_target.goal_mask if fixed_target is not None else None
-        reach = self.local.reach_field(self.grids, pose, include=include)
+        g = self._planning_grids()
+        reach = self.local.reach_field(g, pose, include=include)
         relaxed = False
-        for _ in range(4):
+        for _ in range(6):
             if goal_emb is not None:
-                target = self.planner.select(self._context(pose, goal_emb, reach))
+                target = self.planner.select(self._context(pose, goal_emb, reach, grids=g))
             else:
                 target = fixed_target
             if target is None and not relaxed:
                 # nothing reachable with the full inflation: try squeezing through with less
                 relaxed = True
-                reach = self.local.reach_field(self.grids, pose, relaxed=True)
+                reach = self.local.reach_field(g, pose, relaxed=True)
                 continue
             if target is None and self._clear_marks():
                 relaxed = False
-                reach = self.local.reach_field(self.grids, pose, include=include)
+                reach = self.local.reach_field(g, pose, include=include)
                 continue
             if target is None:
                 # nothing to go to: look around once (12 x 30 deg) before giving up
@@ -830,13 +849,20 @@ class Navigator:
                     self._forgiven = True
                     self._scan_turns = 0
                     relaxed = False
-                    reach = self.local.reach_field(self.grids, pose, include=include)
+                    reach = self.local.reach_field(g, pose, include=include)
+                    continue
+                if goal_emb is not None and not self._stuck and s.stuck_min_hits is not None:
+                    self._stuck = True
+                    g = self._planning_grids()
+                    self._scan_turns = 12  # looked round already
+                    relaxed = False
+                    reach = self.local.reach_field(g, pose)
                     continue
                 return None, None, "done"
             self._scan_turns = 0
             if target.mode == Mode.EXPLORE and self.steps < self.config.settings.initial_scan_turns:
                 return Action.TURN_LEFT, target, "scan"
-            plan = self.local.plan(self.grids, target.goal_mask, pose, reach)
+            plan = self.local.plan(g, target.goal_mask, pose, reach)
             if plan.reached:
                 act = self._arrived(pose, target)
                 if act is not None:
@@ -853,13 +879,11 @@ class Navigator:
                 if goal_emb is None:
                     if not relaxed:
                         relaxed = True
-                        reach = self.local.reach_field(
-                            self.grids, pose, relaxed=True, include=include
-                        )
+                        reach = self.local.reach_field(g, pose, relaxed=True, include=include)
                         continue
                     if self._clear_marks():
                         relaxed = False
-                        reach = self.local.reach_field(self.grids, pose, include=include)
+                        reach = self.local.reach_field(g, pose, include=include)
                         continue
                     return None, target, target.mode.value
                 self.planner.ban(target.key, "unreachable")
@@ -870,6 +894,15 @@ class Navigator:
                 return Action.LOOK_DOWN, target, target.mode.value
             return plan.action, target, target.mode.value
         return Action.TURN_LEFT, None, "recover"
+
+    def _planning_grids(self) -> OccupancyGrids:
+        """The map to plan on: the map itself, or once a find() was stuck, a view of it that
+        takes stuck_min_hits depth points per obstacle cell."""
+        assert self.grids is not None
+        k = self.config.settings.stuck_min_hits
+        if self._stuck and k is not None:
+            return self.grids.with_min_hits(k)
+        return self.grids
 
     def _clear_marks(self) -> bool:
         """Recovery when boxed in by collision marks (bumps at a narrow doorway): clear them

@@ -114,7 +114,12 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
             max_range_m=4.0,
             stood_margin_m=0.06 if floor_scan else None,
         ),
-        settings=replace(nav.settings, mask_depth_band=0.2),
+        settings=replace(
+            nav.settings,
+            mask_depth_band=0.2,
+            stuck_min_hits=10 if floor_scan else None,
+            blocked_arc_deg=90.0 if floor_scan else 0.0,
+        ),
         # the floor scan maps an object's foot as obstacles apart from the points depth
         # placed on it (a bed's top, a sofa's back): those must not hide it from the approach
         planner=replace(

@@ -167,6 +167,39 @@ def test_go_to_point_and_object(world: SimWorld, text: MiniLMTextEncoder) -> Non
     )
 
 
+@pytest.mark.parametrize("stuck_min_hits", [None, 10])
+def test_a_robot_boxed_in_by_weak_depth_hits_plans_on_stronger_evidence(
+    world: SimWorld, text: MiniLMTextEncoder, stuck_min_hits: int | None
+) -> None:
+    """Monocular depth noise (a few points per cell), inflated by the body radius, closed
+    every way out of a room and find() gave up (not_found, with frontiers in sight). Now it
+    plans on a map that takes stuck_min_hits points per depth obstacle and goes on."""
+    env = SimEnv(world, seed=0)
+    env.reset(easy_start(world, "bed"))
+    preset = get_preset("privileged")
+    settings = replace(preset.navigator.settings, stuck_min_hits=stuck_min_hits)
+    nav = build_sim_navigator(
+        replace(preset, navigator=replace(preset.navigator, settings=settings)), env, text
+    )
+    nav.look()
+    g, p = nav.grids, nav.pose
+    assert g is not None and p is not None
+    r, c = g.to_cell(p.x_m, p.y_m)
+    ring = np.zeros(g.shape, np.uint8)
+    cv2.circle(ring, (c, r), 12, 1, 2)  # 0.6 m round the robot, 3 points a cell
+    g.obstacle_hits[ring.astype(bool)] += 3
+    g.version += 1
+    x0, y0 = env.privileged.state.x_m, env.privileged.state.y_m
+    res = nav.find("toilet", 60)
+    st = env.privileged.state
+    moved = math.hypot(st.x_m - x0, st.y_m - y0)
+    if stuck_min_hits is None:
+        assert res.reason == StopReason.NOT_FOUND and moved < 0.5
+    else:
+        assert res.reason != StopReason.NOT_FOUND and moved > 0.8
+        assert (g.obstacle_hits[ring.astype(bool)] >= 3).all()  # the map itself is unchanged
+
+
 def test_eval_runner_report_fields() -> None:
     rep = run_eval(
         EvalConfig(
