@@ -249,6 +249,13 @@ def test_merged_grids_and_objects_land_where_the_transform_puts_them() -> None:
     assert np.allclose(dst.to_world(row, col), (1.5, 1.5), atol=0.051) and dst.has_prior
     assert not dst.explored.any()  # the robot's own explored map stays its own
     assert src.obstacle_hits.sum() == 5 and not src.prior_seen.any()
+    # a wall the video's floor scan mapped (no depth on it) is an obstacle in the merged map
+    wall = src.to_cell(0.0, -1.0)
+    src.floor_hits[wall] = src.config.floor_min_hits
+    src.version += 1
+    absorb_grids(dst, src, T)
+    ((row, col),) = np.argwhere(dst.prior_hits == src.config.min_hits)
+    assert np.allclose(dst.to_world(row, col), (3.0, 1.0), atol=0.051) and dst.obstacle[row, col]
 
     feature = np.eye(4, dtype=np.float32)[0]
     chair = MappedObject(
