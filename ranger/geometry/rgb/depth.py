@@ -54,6 +54,14 @@ class DepthResult:
 
 def _finite_mean(x: np.ndarray, empty: float) -> np.ndarray:
     """Mean over the first axis of the finite entries; `empty` where there are none."""
+    if len(x) == 1:
+        return np.where(np.isfinite(x[0]), x[0], empty).astype(np.float32)
+    if len(x) == 2:
+        # the common case (two sweep sources), in fewer passes than the general one
+        a, b = x[0], x[1]
+        fa, fb = np.isfinite(a), np.isfinite(b)
+        both = ((a + b).astype(np.float64) / 2).astype(np.float32)
+        return np.where(fa & fb, both, np.where(fa, a, np.where(fb, b, empty))).astype(np.float32)
     fin = np.isfinite(x)
     n = fin.sum(axis=0)
     total = np.where(fin, x, 0.0).sum(axis=0)
@@ -95,8 +103,9 @@ def _plane_cost(
     mu_j = _box(warped, k)
     var_j = _box(warped * warped, k) - mu_j * mu_j
     cov = _box(ref * warped, k) - mu_i * mu_j
-    cost = 1.0 - cov / np.sqrt(np.maximum(var_i * var_j, 1e-6))
-    return np.where(inside, cost, np.nan).astype(np.float32)
+    cost = (1.0 - cov / np.sqrt(np.maximum(var_i * var_j, 1e-6))).astype(np.float32, copy=False)
+    cost[~inside] = np.nan
+    return cost
 
 
 def plane_sweep(
@@ -149,9 +158,12 @@ def plane_sweep(
     best = c.argmin(axis=0)
     rows, cols = np.indices((h, w))
     c1 = c[best, rows, cols]
-    # runner-up: the best cost at least separation_planes away from the winner
-    far = np.abs(np.arange(P)[:, None, None] - best[None]) >= config.separation_planes
-    c2 = np.where(far, c, 2.0).min(axis=0)
+    # runner-up: the best cost at least separation_planes away from the winner (the planes
+    # nearer than that are masked; a clipped index lies nearer still)
+    near = c.copy()
+    for o in range(1 - config.separation_planes, config.separation_planes):
+        near[np.clip(best + o, 0, P - 1), rows, cols] = 2.0
+    c2 = near.min(axis=0)
     # sub-plane refinement by a parabola through the neighbours, in inverse depth
     inv = 1.0 / depths
     b0 = np.clip(best - 1, 0, P - 1)
@@ -181,9 +193,9 @@ def plane_sweep(
     quality *= np.clip(sens / config.min_parallax_px, 0.0, 1.0).astype(np.float32)
     if S > 1:
         # the sources must agree on the depth where each of them sees the pixel
-        c_src = np.where(np.isfinite(per), per, 2.0)
-        arg = c_src.argmin(axis=1)
-        seen = np.isfinite(per).mean(axis=1) >= 0.6
+        fin = np.isfinite(per)
+        arg = np.where(fin, per, 2.0).argmin(axis=1)
+        seen = fin.mean(axis=1) >= 0.6
         both = seen.all(axis=0)
         spread = arg.max(axis=0) - arg.min(axis=0)
         quality[both & (spread > config.separation_planes)] *= 0.3
