@@ -82,9 +82,10 @@ class NavigatorSettings:
     max_mark_clears: times per call that a robot boxed in by its own collision marks clears
     them and tries again (move_base's "clear costmap" recovery); stuck_min_hits: when a
     find() has nothing reachable left, it plans for the rest of the call on a map in which
-    depth obstacles take this many points (OccupancyGrids.with_min_hits) before it gives up
-    (None: it gives up); monocular depth noise, inflated by the body radius, closes
-    doorways, while a real obstacle it then drives at is hit often or bumped into;
+    depth obstacles take the first of these many points (OccupancyGrids.with_min_hits),
+    then the next when that is exhausted too, before it gives up (empty: it gives up);
+    monocular depth noise, inflated by the body radius, closes doorways, while a real
+    obstacle it then drives at is hit often or bumped into;
     blocked_arc_deg: a forward move that did not happen marks the front of the body over
     this arc as obstacle (0: the cell straight ahead). A wall that a pose error moved off the
     map is met at an angle, and one cell ahead let the planner steer a few degrees aside and
@@ -99,7 +100,7 @@ class NavigatorSettings:
     parallax_area_m2: float = 1.5
     mask_depth_band: float | None = None
     max_mark_clears: int = 3
-    stuck_min_hits: int | None = None
+    stuck_min_hits: tuple[int, ...] = ()
     blocked_arc_deg: float = 0.0
     seed: int = 0
 
@@ -328,7 +329,7 @@ class Navigator:
         self._parallax_moves = 0
         self._parallax_turns = 0
         self._forgiven = False
-        self._stuck = False
+        self._stuck = 0
         self._mark_clears = 0
         self._env_ms = 0.0
 
@@ -724,7 +725,7 @@ class Navigator:
             self._cancel.clear()
             cancel = self._cancel
         self._forgiven = False
-        self._stuck = False
+        self._stuck = 0
         self._mark_clears = 0
         if self.grids is None:
             self._observe()
@@ -812,7 +813,7 @@ class Navigator:
         g = self._planning_grids()
         reach = self.local.reach_field(g, pose, include=include)
         relaxed = False
-        for _ in range(6):
+        for _ in range(8):
             if goal_emb is not None:
                 target = self.planner.select(self._context(pose, goal_emb, reach, grids=g))
             else:
@@ -851,8 +852,8 @@ class Navigator:
                     relaxed = False
                     reach = self.local.reach_field(g, pose, include=include)
                     continue
-                if goal_emb is not None and not self._stuck and s.stuck_min_hits is not None:
-                    self._stuck = True
+                if goal_emb is not None and self._stuck < len(s.stuck_min_hits):
+                    self._stuck += 1
                     g = self._planning_grids()
                     self._scan_turns = 12  # looked round already
                     relaxed = False
@@ -897,11 +898,10 @@ class Navigator:
 
     def _planning_grids(self) -> OccupancyGrids:
         """The map to plan on: the map itself, or once a find() was stuck, a view of it that
-        takes stuck_min_hits depth points per obstacle cell."""
+        takes more depth points per obstacle cell (settings.stuck_min_hits)."""
         assert self.grids is not None
-        k = self.config.settings.stuck_min_hits
-        if self._stuck and k is not None:
-            return self.grids.with_min_hits(k)
+        if self._stuck:
+            return self.grids.with_min_hits(self.config.settings.stuck_min_hits[self._stuck - 1])
         return self.grids
 
     def _clear_marks(self) -> bool:

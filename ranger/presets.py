@@ -42,6 +42,7 @@ from ranger.geometry.base import GeometryBackend
 from ranger.geometry.depth_pose import DepthPoseGeometry, DepthPoseSource
 from ranger.geometry.privileged import PrivilegedGeometry, PrivilegedGeometryConfig
 from ranger.geometry.rgb.slam import MonocularSlam, MonocularSlamConfig
+from ranger.mapping.grids import DEPTH_IGNORED
 from ranger.navigator import Navigator, NavigatorConfig, NavigatorSettings
 from ranger.perception.base import Perception
 from ranger.perception.models.config import MODEL_PERCEPTION_PRESETS, ModelPerceptionConfig
@@ -117,7 +118,8 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
         settings=replace(
             nav.settings,
             mask_depth_band=0.2,
-            stuck_min_hits=10 if floor_scan else None,
+            # then depth ignored: the floor scan's walls and the bumps remain
+            stuck_min_hits=(10, DEPTH_IGNORED) if floor_scan else (),
             blocked_arc_deg=90.0 if floor_scan else 0.0,
         ),
         # the floor scan maps an object's foot as obstacles apart from the points depth

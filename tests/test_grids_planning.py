@@ -10,7 +10,7 @@ import pytest
 
 from ranger.envs.base import Action
 from ranger.geometry.base import GeometryEstimate, PointMap
-from ranger.mapping.grids import GridConfig, OccupancyGrids
+from ranger.mapping.grids import DEPTH_IGNORED, GridConfig, OccupancyGrids
 from ranger.mapping.object_map import MappedObject
 from ranger.mapping.value_map import ValueMap
 from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
@@ -280,6 +280,10 @@ def test_a_view_with_stronger_depth_evidence() -> None:
     assert reachable_frontiers(strong) == 1
     assert strong.obstacle[g.to_cell(-1.5, 0.0)] and strong.obstacle[g.to_cell(0.0, -1.5)]
     assert g.config.min_hits == 2 and g.obstacle[r, c - 1]  # the map itself is unchanged
+    # depth ignored: the walls go too, the floor scan's obstacle and the bump stay
+    bare = g.with_min_hits(DEPTH_IGNORED)
+    assert not bare.obstacle[g.to_cell(0.0, 1.5)]
+    assert bare.obstacle[g.to_cell(-1.5, 0.0)] and bare.obstacle[g.to_cell(0.0, -1.5)]
 
 
 def _fan_estimate(distance_m: float, seen: np.ndarray) -> GeometryEstimate:

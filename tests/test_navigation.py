@@ -167,9 +167,9 @@ def test_go_to_point_and_object(world: SimWorld, text: MiniLMTextEncoder) -> Non
     )
 
 
-@pytest.mark.parametrize("stuck_min_hits", [None, 10])
+@pytest.mark.parametrize("stuck_min_hits", [(), (10,)])
 def test_a_robot_boxed_in_by_weak_depth_hits_plans_on_stronger_evidence(
-    world: SimWorld, text: MiniLMTextEncoder, stuck_min_hits: int | None
+    world: SimWorld, text: MiniLMTextEncoder, stuck_min_hits: tuple[int, ...]
 ) -> None:
     """Monocular depth noise (a few points per cell), inflated by the body radius, closed
     every way out of a room and find() gave up (not_found, with frontiers in sight). Now it
@@ -193,7 +193,7 @@ def test_a_robot_boxed_in_by_weak_depth_hits_plans_on_stronger_evidence(
     res = nav.find("toilet", 60)
     st = env.privileged.state
     moved = math.hypot(st.x_m - x0, st.y_m - y0)
-    if stuck_min_hits is None:
+    if not stuck_min_hits:
         assert res.reason == StopReason.NOT_FOUND and moved < 0.5
     else:
         assert res.reason != StopReason.NOT_FOUND and moved > 0.8

@@ -16,6 +16,9 @@ import numpy as np
 from ranger.geometry.base import CONFIDENCE_THRESHOLD, GeometryEstimate
 from ranger.mapping.floor_scan import FloorScan
 
+#: a min_hits no cell reaches: with_min_hits(DEPTH_IGNORED) plans without depth obstacles
+DEPTH_IGNORED = 2**31 - 1
+
 
 @dataclass(frozen=True)
 class GridConfig:
