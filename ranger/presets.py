@@ -129,6 +129,8 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
             approach_m=0.6,
             own_margin_m=0.3 if floor_scan else nav.planner.own_margin_m,
         ),
+        # views of one object placed up to ~0.3 m apart (depth and pose error) are one object
+        objects=replace(nav.objects, overlap_voxel_m=0.25),
         contact=replace(nav.contact, enabled=True),
         floor_scan=replace(nav.floor_scan, enabled=floor_scan),
     )
