@@ -17,6 +17,7 @@ from ranger.mapping.object_map import (
     objects_in_view,
     voxel_downsample,
 )
+from ranger.presets import get_preset
 
 
 def _box_points(
@@ -43,6 +44,25 @@ def test_partial_views_of_one_object_merge() -> None:
     assert o.confidence == 0.9 and o.n_detections == 2
     lo, hi = o.bbox
     assert np.allclose(lo[:2], [0, 0], atol=0.05) and np.allclose(hi[:2], [1.0, 1.0], atol=0.05)
+
+
+def test_monocular_views_of_one_object_placed_apart_merge() -> None:
+    """Regression: monocular depth put two views of one bed 0.3 m apart (disjoint clouds,
+    boxes touching); at 0.1 m overlap voxels they stayed two objects, and the first, in view
+    while the detections went to the second, failed verification. The RGB presets use 0.25 m
+    voxels; two chairs 1 m apart stay two."""
+    near = _box_points((0, 0, 0.3), (1.0, 0.3, 0.6))
+    far = _box_points((0, 0.6, 0.3), (1.0, 0.9, 0.6), seed=1)
+    other = _box_points((0, 1.9, 0.3), (1.0, 2.2, 0.6), seed=2)
+    voxel = get_preset("rgb").navigator.objects.overlap_voxel_m
+    assert voxel == 0.25
+    for v, n in ((0.1, 2), (voxel, 1)):
+        m = ObjectMap(ObjectMapConfig(overlap_voxel_m=v))
+        m.update([ObjectObservation("bed", 0.9, near, _feat(0))], 0)
+        m.update([ObjectObservation("bed", 0.9, far, _feat(0))], 1)
+        assert len(m) == n
+    m.update([ObjectObservation("bed", 0.9, other, _feat(0))], 2)
+    assert len(m) == 2
 
 
 def test_same_label_far_apart_stays_separate_and_labels_fuse_by_count() -> None:
