@@ -6,11 +6,12 @@
   the high-level planner).
 - ``random``: a random walk that calls stop at random (the floor).
 - ``rgb``: RGB-only geometry (planar keyframe SLAM from the camera alone, metric scale from
-  the floor, plane-sweep depth; geometry/rgb/) with the full planner; perception from the
-  simulator's semantic sensor.
+  the floor, plane-sweep depth; geometry/rgb/) and the floor scan (mapping/floor_scan.py:
+  free floor and obstacles' feet from a floor mask in every frame) with the full planner;
+  perception (and the floor mask, with its noise model) from the simulator's semantic
+  sensor.
 - ``rgb-nearest-frontier``: the same with nearest-frontier exploration.
-- ``rgb-floor-scan``: ``rgb`` plus the floor scan (mapping/floor_scan.py): free floor and
-  obstacles' feet from the simulator's floor mask (with its noise model) in every frame.
+- ``rgb-no-floor-scan``: ``rgb`` mapping from monocular depth alone (ablation of the scan).
 - ``rgb-dead-reckoning``: the commanded actions integrated with no visual correction
   (ablation of the tracking; depth still from the plane sweep).
 - ``paper``: true depth + pose with the paper's perception models (GroundingDINO-tiny,
@@ -136,7 +137,7 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
     )
 
 
-_RGB = _monocular(_BASE)
+_RGB = _monocular(_BASE, floor_scan=True)
 
 PRESETS: Mapping[str, Preset] = MappingProxyType(
     {
@@ -155,7 +156,7 @@ PRESETS: Mapping[str, Preset] = MappingProxyType(
         ),
         "rgb": Preset(
             "rgb",
-            "RGB-only geometry (monocular SLAM), full planner",
+            "RGB-only geometry (monocular SLAM) and the floor scan, full planner",
             GeometryKind.RGB,
             navigator=_RGB,
         ),
@@ -167,12 +168,12 @@ PRESETS: Mapping[str, Preset] = MappingProxyType(
                 _RGB, planner=replace(_RGB.planner, frontier_choice=FrontierChoice.NEAREST)
             ),
         ),
-        "rgb-floor-scan": Preset(
-            "rgb-floor-scan",
-            "RGB-only geometry plus the floor scan (free floor and obstacles' feet from a "
-            "floor mask in every frame), full planner",
+        "rgb-no-floor-scan": Preset(
+            "rgb-no-floor-scan",
+            "RGB-only geometry mapping from monocular depth alone (floor-scan ablation), "
+            "full planner",
             GeometryKind.RGB,
-            navigator=_monocular(_BASE, floor_scan=True),
+            navigator=_monocular(_BASE),
         ),
         "rgb-dead-reckoning": Preset(
             "rgb-dead-reckoning",

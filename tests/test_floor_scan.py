@@ -162,7 +162,7 @@ def test_sim_floor_segmenter_noise(small_world: SimWorld) -> None:
 def test_floor_scan_needs_a_floor_segmenter(small_world: SimWorld, text: MiniLMTextEncoder) -> None:
     env = SimEnv(small_world, seed=0)
     env.reset(easy_start(small_world, "bed"))
-    cfg = get_preset("rgb-floor-scan").navigator
+    cfg = get_preset("rgb").navigator
     assert cfg.floor_scan.enabled
     args = (
         env,
@@ -183,7 +183,7 @@ def test_an_rgb_start_maps_the_walls_round_it(small_scene: Scene, text: MiniLMTe
     round maps walls where they are; without it the map stays (nearly) empty."""
     small_world = SimWorld(small_scene, SimConfig(camera=CameraConfig(320, 240)))
     start = easy_start(small_world, "bed")
-    preset = get_preset("rgb-floor-scan")
+    preset = get_preset("rgb")
     counts = {}
     for enabled in (True, False):
         env = SimEnv(small_world, seed=0)

@@ -427,7 +427,7 @@ def test_an_objects_mapped_foot_does_not_hide_it() -> None:
     assert (g.cells_to_world(np.argwhere(tight))[:, 0] > 0.3).all()  # none in front
     wide = approach_mask(g, pts, 0.8, own_margin_m=0.3)
     assert wide[front]
-    assert get_preset("rgb-floor-scan").navigator.planner.own_margin_m == 0.3
+    assert get_preset("rgb").navigator.planner.own_margin_m == 0.3
 
 
 def test_object_given_up_is_retried_when_seen_close() -> None:
