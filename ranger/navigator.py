@@ -86,10 +86,12 @@ class NavigatorSettings:
     then the next when that is exhausted too, before it gives up (empty: it gives up);
     monocular depth noise, inflated by the body radius, closes doorways, while a real
     obstacle it then drives at is hit often or bumped into;
-    blocked_arc_deg: a forward move that did not happen marks the front of the body over
-    this arc as obstacle (0: the cell straight ahead). A wall that a pose error moved off the
-    map is met at an angle, and one cell ahead let the planner steer a few degrees aside and
-    bump again, for a hundred steps."""
+    blocked_arc_deg: a forward move that did not happen, the second or later in a row,
+    marks the front of the body over this arc as obstacle (a first one, or any with 0, the
+    cell straight ahead). A wall that a pose error moved off the map is met at an angle,
+    and one cell ahead let the planner steer a few degrees aside and bump again, for a
+    hundred steps; the whole arc on the first bump sent the robot round a corner it had
+    only clipped."""
 
     perceive_every_frame: bool = True
     vocabulary: tuple[str, ...] = ()
@@ -394,12 +396,11 @@ class Navigator:
             self.grids.integrate_floor_scan(scan)
         self.grids.mark_footprint(pose.x_m, pose.y_m, self.config.local.radius_m)
         if self._last_action == Action.MOVE_FORWARD and not geo.moved:
+            # a first bump may be a clipped edge (one cell, as it was); a second in a row is
+            # something across the way
+            arc = self.config.settings.blocked_arc_deg if self._blocked_in_row else 0.0
             self.grids.mark_blocked_ahead(
-                pose.x_m,
-                pose.y_m,
-                pose.yaw_rad,
-                self.config.local.radius_m,
-                math.radians(self.config.settings.blocked_arc_deg),
+                pose.x_m, pose.y_m, pose.yaw_rad, self.config.local.radius_m, math.radians(arc)
             )
             self._blocked_in_row += 1
         elif self._last_action == Action.MOVE_FORWARD:

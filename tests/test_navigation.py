@@ -167,6 +167,30 @@ def test_go_to_point_and_object(world: SimWorld, text: MiniLMTextEncoder) -> Non
     )
 
 
+def test_a_second_bump_in_a_row_marks_the_front_arc(text: MiniLMTextEncoder) -> None:
+    """A first blocked forward move marks one cell ahead (a clipped edge: marking the whole
+    arc sent the robot round a corner it had only touched); a second in a row marks the
+    front of the body over blocked_arc_deg."""
+    world = SimWorld(box_room_scene((1.2, 1.2, 2.5)), SimConfig(camera=CameraConfig(160, 120)))
+    env = SimEnv(world, seed=0)
+    env.reset(AgentState(0.3, 0.6, math.pi))  # facing the wall at x = 0, 0.12 m off the body
+    preset = get_preset("privileged")
+    settings = replace(preset.navigator.settings, blocked_arc_deg=90.0)
+    nav = build_sim_navigator(
+        replace(preset, navigator=replace(preset.navigator, settings=settings)), env, text
+    )
+    nav.look()
+    assert nav.grids is not None
+    counts = []
+    for _ in range(2):
+        env.act(Action.MOVE_FORWARD)
+        nav._last_action = Action.MOVE_FORWARD  # as the loop does after acting
+        nav._observe()
+        counts.append(int(nav.grids.blocked.sum()))
+    assert env.privileged.last_collided
+    assert counts[0] == 1 and counts[1] >= 6  # the arc: 0.36 m of the body's front
+
+
 @pytest.mark.parametrize("stuck_min_hits", [(), (10,)])
 def test_a_robot_boxed_in_by_weak_depth_hits_plans_on_stronger_evidence(
     world: SimWorld, text: MiniLMTextEncoder, stuck_min_hits: tuple[int, ...]
