@@ -178,6 +178,9 @@ class PlanPreview:
     reachable: bool
 
 
+#: turns of the look round (30 degrees each) before a search with nothing to go to gives up
+_LOOK_ROUND_TURNS = 12
+
 #: longest free-text query accepted (characters)
 MAX_QUERY_CHARS = 500
 
@@ -607,7 +610,7 @@ class Navigator:
         grids: OccupancyGrids | None = None,
     ) -> PlanContext:
         value = value or self._value
-        grids = grids or self.grids
+        grids = grids if grids is not None else self.grids
         assert grids is not None and value is not None
         objs = list(self.objects)
         # the best the goal can match anything the detector is prompted with (1.0 for a vocabulary word)
@@ -829,8 +832,8 @@ class Navigator:
                 reach = self.local.reach_field(g, pose, include=include)
                 continue
             if target is None:
-                # nothing to go to: look around once (12 x 30 deg) before giving up
-                if self._scan_turns < 12:
+                # nothing to go to: look around once before giving up
+                if self._scan_turns < _LOOK_ROUND_TURNS:
                     self._scan_turns += 1
                     return Action.TURN_LEFT, None, "scan"
                 if (
@@ -856,7 +859,7 @@ class Navigator:
                 if goal_emb is not None and self._stuck < len(s.stuck_min_hits):
                     self._stuck += 1
                     g = self._planning_grids()
-                    self._scan_turns = 12  # looked round already
+                    self._scan_turns = _LOOK_ROUND_TURNS  # looked round already
                     relaxed = False
                     reach = self.local.reach_field(g, pose)
                     continue

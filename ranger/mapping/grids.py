@@ -103,6 +103,11 @@ class OccupancyGrids:
         self._hi = [max(self._hi[0], r1), max(self._hi[1], c1)]
         self.version += 1
 
+    def _grow_cells(self, rows: np.ndarray, cols: np.ndarray) -> None:
+        """Grow the observed box to cover these cells (none: no change)."""
+        if len(rows):
+            self._grow(int(rows.min()), int(cols.min()), int(rows.max()), int(cols.max()))
+
     def note_extent(self, r0: int, c0: int, r1: int, c1: int) -> None:
         """Cells (rows r0..r1, columns c0..c1) were written from outside (a merged map)."""
         self._grow(r0, c0, r1, c1)
@@ -221,13 +226,7 @@ class OccupancyGrids:
         seen = ok & (height < c.obstacle_band_m[1])
         rows, cols, inside = self.cells_of(pw[seen])
         self.explored[rows[inside], cols[inside]] = True
-        if inside.any():
-            self._grow(
-                int(rows[inside].min()),
-                int(cols[inside].min()),
-                int(rows[inside].max()),
-                int(cols[inside].max()),
-            )
+        self._grow_cells(rows[inside], cols[inside])
         self._integrate_fan(T[:3, 3], pw, in_band, is_floor)
 
     def _integrate_fan(
@@ -302,14 +301,8 @@ class OccupancyGrids:
             self.floor_passes[r0 : r0 + mask.shape[0], c0 : c0 + mask.shape[1]] += mask
             self._add_free(mask, r0, c0)
         rows, cols, inside = self.cells_of(scan.end_xy[scan.hit])
-        if inside.any():
-            np.add.at(self.floor_hits, (rows[inside], cols[inside]), 1)
-            self._grow(
-                int(rows[inside].min()),
-                int(cols[inside].min()),
-                int(rows[inside].max()),
-                int(cols[inside].max()),
-            )
+        np.add.at(self.floor_hits, (rows[inside], cols[inside]), 1)
+        self._grow_cells(rows[inside], cols[inside])
 
     def mark_footprint(self, x_m: float, y_m: float, radius_m: float) -> None:
         """The robot stands here: its footprint is free and explored."""
