@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -11,6 +13,7 @@ from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.materials import BASE_MATERIALS
 from ranger.envs.sim.scene import Scene, SceneObject, vec3
 from ranger.envs.sim.views import look_at_object
+from ranger.presets import Preset
 
 
 def box_room_scene(size: tuple[float, float, float] = (4.0, 3.0, 2.5)) -> Scene:
@@ -68,3 +71,12 @@ def bridged_sim(scene: Scene) -> SimEnv:
     env = SimEnv(world, seed=0)
     env.reset(easy_start(world, "bed"))
     return env
+
+
+def tuned(preset: Preset, section: str, **fields: Any) -> Preset:
+    """preset with some fields of one navigator config section replaced, e.g.
+    tuned(p, "settings", stuck_min_hits=(10,)) for NavigatorConfig.settings."""
+    nav = preset.navigator
+    return replace(
+        preset, navigator=replace(nav, **{section: replace(getattr(nav, section), **fields)})
+    )

@@ -28,7 +28,7 @@ from ranger.perception.sim_sensor import (
 )
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import build_sim_navigator, get_preset
-from tests.helpers import easy_start
+from tests.helpers import easy_start, tuned
 
 H_CAM = 0.9
 
@@ -188,10 +188,7 @@ def test_an_rgb_start_maps_the_walls_round_it(small_scene: Scene, text: MiniLMTe
     for enabled in (True, False):
         env = SimEnv(small_world, seed=0)
         env.reset(start)
-        nav_cfg = replace(
-            preset.navigator, floor_scan=replace(preset.navigator.floor_scan, enabled=enabled)
-        )
-        nav = build_sim_navigator(replace(preset, navigator=nav_cfg), env, text, seed=0)
+        nav = build_sim_navigator(tuned(preset, "floor_scan", enabled=enabled), env, text, seed=0)
         actions: list[Action] = []
         nav.subscribe(lambda ev, seen=actions: seen.append(ev.action))
         nav.find("a unicorn", 11)  # nothing to find: the opening turn round

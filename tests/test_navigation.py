@@ -28,7 +28,7 @@ from ranger.perception.sim_sensor import (
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import PRESETS, GeometryKind, Preset, build_sim_navigator, get_preset
 from ranger.viz.maps import MAX_SIDE_PX, render_nav_map, render_value_map
-from tests.helpers import box_room_scene, easy_start
+from tests.helpers import box_room_scene, easy_start, tuned
 
 
 @pytest.fixture(scope="module")
@@ -191,10 +191,8 @@ def test_a_second_bump_in_a_row_marks_the_front_arc(text: MiniLMTextEncoder) -> 
     world = SimWorld(box_room_scene((1.2, 1.2, 2.5)), SimConfig(camera=CameraConfig(160, 120)))
     env = SimEnv(world, seed=0)
     env.reset(AgentState(0.3, 0.6, math.pi))  # facing the wall at x = 0, 0.12 m off the body
-    preset = get_preset("privileged")
-    settings = replace(preset.navigator.settings, blocked_arc_deg=90.0)
     nav = build_sim_navigator(
-        replace(preset, navigator=replace(preset.navigator, settings=settings)), env, text
+        tuned(get_preset("privileged"), "settings", blocked_arc_deg=90.0), env, text
     )
     nav.look()
     assert nav.grids is not None
@@ -217,10 +215,8 @@ def test_a_robot_boxed_in_by_weak_depth_hits_plans_on_stronger_evidence(
     plans on a map that takes stuck_min_hits points per depth obstacle and goes on."""
     env = SimEnv(world, seed=0)
     env.reset(easy_start(world, "bed"))
-    preset = get_preset("privileged")
-    settings = replace(preset.navigator.settings, stuck_min_hits=stuck_min_hits)
     nav = build_sim_navigator(
-        replace(preset, navigator=replace(preset.navigator, settings=settings)), env, text
+        tuned(get_preset("privileged"), "settings", stuck_min_hits=stuck_min_hits), env, text
     )
     nav.look()
     g, p = nav.grids, nav.pose
@@ -277,11 +273,10 @@ def test_parallax_moves_turn_away_from_a_wall(text: MiniLMTextEncoder) -> None:
     world = SimWorld(box_room_scene((1.2, 1.2, 2.5)), SimConfig(camera=CameraConfig(160, 120)))
     env = SimEnv(world, seed=0)
     env.reset(AgentState(0.6, 0.6, 0.0))
-    preset = get_preset("privileged")
-    settings = replace(preset.navigator.settings, parallax_area_m2=1e6)  # as if nothing mapped
-    nav = build_sim_navigator(
-        replace(preset, navigator=replace(preset.navigator, settings=settings)), env, text
-    )
+    # as if nothing mapped
+    preset = tuned(get_preset("privileged"), "settings", parallax_area_m2=1e6)
+    settings = preset.navigator.settings
+    nav = build_sim_navigator(preset, env, text)
     acts: list[Action] = []
     nav.subscribe(lambda e: acts.append(e.action) if e.mode == "parallax" else None)
     nav.find("bed", 60)  # the closed room has nothing to go to: scan, then parallax moves
@@ -310,10 +305,7 @@ def test_an_rgb_start_maps_what_it_sees_by_its_floor_contact(
     for enabled in (True, False):
         env = SimEnv(world, seed=0)
         env.reset(start)
-        nav_cfg = replace(
-            preset.navigator, contact=replace(preset.navigator.contact, enabled=enabled)
-        )
-        nav = build_sim_navigator(replace(preset, navigator=nav_cfg), env, text, seed=0)
+        nav = build_sim_navigator(tuned(preset, "contact", enabled=enabled), env, text, seed=0)
         nav.look()
         assert nav.last_estimate is not None and nav.last_estimate.point_map is None
         found = [o for o in nav.objects if o.label == label]
