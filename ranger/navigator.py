@@ -37,6 +37,7 @@ from ranger.mapping.object_map import (
     ObjectMapConfig,
     ObjectObservation,
     objects_in_view,
+    objects_under_boxes,
 )
 from ranger.mapping.value_map import ValueMap
 from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
@@ -516,7 +517,12 @@ class Navigator:
         obs = self._observations(frame, dets, geo.point_map, geo.T_world_cam, geo.floor_z_m)
         ids = self.objects.update(obs, self.steps)
         self._feet = {i: o.foot_range_m for i, o in zip(ids, obs, strict=True) if i >= 0}
-        self.objects.note_visibility(self._objects_in_view(geo), {i for i in ids if i >= 0})
+        in_view = self._objects_in_view(geo)
+        h, w = frame.rgb.shape[:2]
+        vouched = objects_under_boxes(
+            self.objects, in_view, dets, geo.T_world_cam, self.intrinsics, (w, h)
+        )
+        self.objects.note_visibility(in_view, {i for i in ids if i >= 0} | vouched)
         pm = geo.point_map
         if geo.is_keyframe and pm is not None:
             mc = self.config.memory

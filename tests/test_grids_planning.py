@@ -445,6 +445,34 @@ def test_object_given_up_is_retried_when_seen_close() -> None:
     assert t is not None and t.object_id == 1 and "object:1" not in planner.blacklist
 
 
+def test_the_object_being_approached_keeps_the_goal() -> None:
+    """Regression: two fragments of one bed took turns as the goal, each a little nearer
+    in turn, until both failed verification; a new one must be nearer by a margin."""
+    g = _grids(8.0)
+    _room(g, half=3.0)
+    goal_feat = np.array([1.0, 0.0], np.float32)
+    # approached from 0.8 m: a's nearest approach cell is 1.7 m away, b's 1.9 m
+    a = _object(np.array([[2.5, 0.0, 0.4], [2.55, 0.0, 0.4]]), goal_feat, 0.9, oid=1)
+    b = _object(np.array([[-2.7, 0.0, 0.4], [-2.75, 0.0, 0.4]]), goal_feat, 0.9, oid=2)
+    planner = HierarchicalPlanner(PlannerConfig(object_hysteresis_m=1.0))
+    t = planner.select(_ctx(g, [a]))
+    assert t is not None and t.object_id == 1
+    # b is about as near (0.5 m nearer): the goal stays
+    b.points = np.array([[-2.0, 0.0, 0.4], [-2.05, 0.0, 0.4]])
+    t = planner.select(_ctx(g, [a, b]))
+    assert t is not None and t.object_id == 1
+    # b is right here (over 1 m nearer): it takes over
+    b.points = np.array([[-0.05, 0.0, 0.4], [0.0, 0.0, 0.4]])
+    t = planner.select(_ctx(g, [a, b]))
+    assert t is not None and t.object_id == 2
+    # without hysteresis the slightly nearer one wins at once
+    planner = HierarchicalPlanner(PlannerConfig(object_hysteresis_m=0.0))
+    b.points = np.array([[-2.0, 0.0, 0.4], [-2.05, 0.0, 0.4]])
+    assert planner.select(_ctx(g, [a])).object_id == 1  # type: ignore[union-attr]
+    t = planner.select(_ctx(g, [a, b]))
+    assert t is not None and t.object_id == 2
+
+
 def test_clearing_collision_marks_reopens_a_doorway() -> None:
     g = _grids()
     _room(g, door=True)

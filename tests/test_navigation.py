@@ -84,13 +84,10 @@ def test_semantic_sensor(world: SimWorld, text: MiniLMTextEncoder) -> None:
         clean.detect(frame, ["bed"])
 
 
-_KNOWN_SMOKE_FAILURES = {
-    # diagnosed at b60325a: the bed is mapped as two confident objects (#3, #15) and the goal
-    # flips between them as their distances change (steps 38-107), until both fail
-    # verification; the full planner (rgb) finds it from the same start
-    "rgb-nearest-frontier": "goal flips between two objects of one bed until both fail "
-    "verification",
-}
+# preset -> diagnosis, run as a strict xfail. Empty: rgb-nearest-frontier's (the goal flipped
+# between two objects of one bed until both failed verification) was fixed by goal
+# hysteresis and by same-label boxes vouching for an object in view
+_KNOWN_SMOKE_FAILURES: dict[str, str] = {}
 
 
 @pytest.mark.parametrize(

@@ -15,8 +15,10 @@ from ranger.mapping.object_map import (
     ObjectObservation,
     geometric_overlap,
     objects_in_view,
+    objects_under_boxes,
     voxel_downsample,
 )
+from ranger.perception.base import Detection
 from ranger.presets import get_preset
 
 
@@ -144,3 +146,42 @@ def test_objects_behind_a_wall_are_not_in_view() -> None:
     # no wall in the way (far background): both in view
     far, _ = _wall_view(3.0)
     assert objects_in_view([behind, on_wall], far, T_world_cam, intr) == {0, 1}
+
+
+def _slab(oid: int, x0: float, x1: float, z_m: float, label: str = "bed") -> MappedObject:
+    """A frontal slab of points from x0 to x1 (camera frame) at depth z_m, 0.4 m tall."""
+    pts = np.array([[x, y, z_m] for x in np.linspace(x0, x1, 21) for y in (-0.2, 0.0, 0.2)])
+    return MappedObject(oid, pts, np.array([1.0, 0.0]), 0.9, Counter({label: 1}))
+
+
+def test_an_object_cut_off_by_the_frame_is_not_in_view() -> None:
+    """Regression: a bed seen from beside it (centre in the image, most of it outside) was
+    counted as in view; the detector missed it there, and the misses rejected the true goal
+    on arrival. The camera sees x in [-1, 1] m at 1 m depth (90 degrees)."""
+    pm, intr = _wall_view(3.0)
+    whole = _slab(0, -0.6, 0.6, 1.0)  # inside the frame
+    cut = _slab(1, -0.5, 4.5, 1.0)  # centre at x = 2 m: outside the central 80% anyway
+    wide = _slab(2, -2.5, 2.5, 1.0)  # centre in the middle, 60% of it outside
+    assert objects_in_view([whole, cut, wide], pm, np.eye(4), intr) == {0}
+    # a looser threshold lets the wide one count
+    assert objects_in_view([whole, wide], pm, np.eye(4), intr, min_inside=0.3) == {0, 2}
+
+
+def test_a_box_of_the_objects_label_vouches_for_it() -> None:
+    """Regression: a detection whose points went to another fragment of the same bed (or to
+    none, too little trusted depth) counted as a miss of every other bed in view."""
+    intr = CameraIntrinsics.from_hfov(64, 48, 90.0)
+    left = _slab(0, -0.6, -0.2, 1.0)  # projects round u = 13
+    right = _slab(1, 0.2, 0.6, 1.0)  # round u = 51
+    chair = _slab(2, -0.6, -0.2, 1.0, label="chair")
+    objs = [left, right, chair]
+    box = [Detection((0.0, 10.0, 30.0, 40.0), "bed", 0.8)]  # over the left one only
+    assert objects_under_boxes(objs, {0, 1, 2}, box, np.eye(4), intr, (64, 48)) == {0}
+    # only candidates count; the chair under the box has another label
+    assert objects_under_boxes(objs, {1, 2}, box, np.eye(4), intr, (64, 48)) == set()
+    # boxes in pixels of a frame twice the intrinsics' size
+    big = [Detection((0.0, 20.0, 60.0, 80.0), "bed", 0.8)]
+    assert objects_under_boxes(objs, {0, 1}, big, np.eye(4), intr, (128, 96)) == {0}
+    # an object behind the camera is under no box
+    back = _slab(3, -0.6, -0.2, -1.0)
+    assert objects_under_boxes([back], {3}, box, np.eye(4), intr, (64, 48)) == set()

@@ -17,14 +17,14 @@ they never move a depth-backed object's points.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ranger.camera import CameraIntrinsics
 from ranger.geometry.base import CONFIDENCE_THRESHOLD, PointMap
-from ranger.perception.base import normalize
+from ranger.perception.base import Detection, normalize
 
 
 @dataclass(frozen=True)
@@ -287,12 +287,16 @@ def objects_in_view(
     intrinsics: CameraIntrinsics,
     max_range_m: float = 4.0,
     hidden_margin_m: float = 0.25,
+    min_inside: float = 0.6,
 ) -> set[int]:
     """Ids of the objects whose centre projects into the image (10% border excluded), in
-    front within max_range_m, and unoccluded: the depth seen at the centre's pixel is not
-    more than hidden_margin_m in front of the object's nearest point. (Comparing with the
-    centre instead let a wall between the robot and an object count as a view of it, so an
-    object only a video showed was rejected for not being detected through the wall.)"""
+    front within max_range_m, at least min_inside of whose points project into the image
+    (a detector misses an object cut off by the frame, e.g. a bed seen from beside it: such
+    misses rejected true goals on arrival), and unoccluded: the depth seen at the centre's
+    pixel is not more than hidden_margin_m in front of the object's nearest point.
+    (Comparing with the centre instead let a wall between the robot and an object count as
+    a view of it, so an object only a video showed was rejected for not being detected
+    through the wall.)"""
     T_cam_world = np.linalg.inv(T_world_cam)
     R, t = T_cam_world[:3, :3], T_cam_world[:3, 3]
     intr = intrinsics
@@ -309,12 +313,57 @@ def objects_in_view(
             0.1 * intr.width <= u < 0.9 * intr.width and 0.1 * intr.height <= v < 0.9 * intr.height
         ):
             continue
+        pts = o.points @ R.T + t
+        z = pts[:, 2]
+        front = z > 0.1
+        pu = intr.fx * pts[front, 0] / z[front] + intr.cx
+        pv = intr.fy * pts[front, 1] / z[front] + intr.cy
+        inside = (pu >= 0) & (pu < intr.width) & (pv >= 0) & (pv < intr.height)
+        if int(inside.sum()) < min_inside * len(z):
+            continue
         r, c = min(int(v / s), h - 1), min(int(u / s), w - 1)
         if point_map.confidence[r, c] >= CONFIDENCE_THRESHOLD:
-            z = o.points @ R[2] + t[2]
-            front = z[z > 0.1]
-            nearest = float(front.min()) if front.size else float(pc[2])
+            nearest = float(z[front].min()) if front.any() else float(pc[2])
             if point_map.points_cam[r, c, 2] + hidden_margin_m < nearest:
                 continue  # something nearer hides it
         out.add(o.id)
+    return out
+
+
+def objects_under_boxes(
+    objects: Iterable[MappedObject],
+    candidates: set[int],
+    detections: Sequence[Detection],
+    T_world_cam: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    image_size_px: tuple[int, int],
+) -> set[int]:
+    """Ids among candidates whose centre projects inside the box of a detection with the
+    object's label (boxes in pixels of an image_size_px = (width, height) frame). Such a
+    frame is no evidence against the object even when the detection's points went to
+    another object or to none: depth that puts one sofa's points in two places, or too
+    little trusted depth in the box, must not count as a miss."""
+    if not candidates or not detections:
+        return set()
+    T_cam_world = np.linalg.inv(T_world_cam)
+    R, t = T_cam_world[:3, :3], T_cam_world[:3, 3]
+    intr = intrinsics
+    sx, sy = image_size_px[0] / intr.width, image_size_px[1] / intr.height
+    out = set()
+    for o in objects:
+        if o.id not in candidates:
+            continue
+        pc = R @ o.center + t
+        if pc[2] <= 0.1:
+            continue
+        u = (intr.fx * pc[0] / pc[2] + intr.cx) * sx
+        v = (intr.fy * pc[1] / pc[2] + intr.cy) * sy
+        label = o.label
+        if any(
+            d.label == label
+            and d.box_xyxy[0] <= u <= d.box_xyxy[2]
+            and d.box_xyxy[1] <= v <= d.box_xyxy[3]
+            for d in detections
+        ):
+            out.add(o.id)
     return out

@@ -60,7 +60,9 @@ class PlannerConfig:
     are banned too; retry_near_m: an object given up for want of progress is tried again
     when it is detected within this path distance; own_margin_m: obstacles this close to an
     object's points are its own and do not hide it from an approach cell (a floor scan maps
-    an object's foot apart from the points depth gave it)."""
+    an object's foot apart from the points depth gave it); object_hysteresis_m: path meters
+    another matching object must be nearer by to replace the object being approached (two
+    fragments of one bed took turns as the goal until both failed verification)."""
 
     sigma_obj: float = 0.7
     tau_obs: int = 4
@@ -77,6 +79,7 @@ class PlannerConfig:
     stall_steps: int = 25
     ban_radius_m: float = 0.6
     own_margin_m: float = 0.1
+    object_hysteresis_m: float = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -331,11 +334,14 @@ class HierarchicalPlanner:
         self, objs: list[MappedObject], mode: Mode, ctx: PlanContext
     ) -> Target | None:
         best, best_d = None, math.inf
+        cur = self._current
         for o in objs:
             t = self._object_target(o, mode, ctx)
             if t is None:
                 continue
             d = float(ctx.reach[t.goal_mask].min())
+            if cur is not None and cur.mode == mode and cur.object_id == o.id:
+                d -= self.config.object_hysteresis_m
             if d < best_d:
                 best, best_d = t, d
         return best
