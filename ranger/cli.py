@@ -437,7 +437,7 @@ def eval_cmd(
         ),
     ] = None,
 ) -> None:
-    """Run a preset on a seeded ObjectNav episode set and print SR, SPL, SoftSPL, DTG, timings."""
+    """Run a preset on a seeded ObjectNav episode set and print SR, SPL, SoftSPL, DTG, collisions, timings."""
     from tqdm import tqdm
 
     from ranger.eval.runner import EpisodeRecord, EvalConfig, format_table, run_eval

@@ -246,6 +246,7 @@ def test_eval_runner_report_fields() -> None:
         "soft_spl",
         "dtg",
         "mean_steps",
+        "collisions_mean",
         "step_ms_median",
         "step_ms_p90",
         "peak_rss_mb",

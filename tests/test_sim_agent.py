@@ -82,6 +82,9 @@ def test_random_walk_never_enters_obstacles(small_world) -> None:  # type: ignor
     d = np.min(np.linalg.norm(p[:, None, :] - band[None, ::7, :], axis=2), axis=1)
     assert d.min() > w.config.agent.radius_m - w.config.nav_resolution_m
     assert collisions > 0  # the walk did bump into things
+    assert env.privileged.collisions == collisions  # the count the eval reports
+    env.reset()
+    assert env.privileged.collisions == 0
 
 
 def test_blocked_move_stops_at_contact(small_world) -> None:  # type: ignore[no-untyped-def]

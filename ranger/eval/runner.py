@@ -66,6 +66,7 @@ class EpisodeRecord:
     rerun_ms_median: float | None = None
     context_attached: bool | None = None  # with a contextual video: whether it attached
     context_attach_step: int | None = None
+    collisions: int = 0  # forward moves stopped by something (simulator ground truth)
 
 
 def _peak_rss_mb() -> float:
@@ -137,6 +138,7 @@ def run_episode(
         float(np.median(logger.step_ms)) if logger is not None and logger.step_ms else None,
         nav.attachments[0].attached if prior is not None else None,
         nav.attachments[0].step if prior is not None else None,
+        collisions=truth.collisions,
     )
     return rec, list(res.agent_step_ms)
 
@@ -191,7 +193,7 @@ def summarize(
     """The report of a run: metrics over its episode records (see `ranger eval --help`)."""
     arr = {
         k: np.array([getattr(r, k) for r in records], dtype=np.float64)
-        for k in ("success", "spl", "soft_spl", "dtg_m", "steps")
+        for k in ("success", "spl", "soft_spl", "dtg_m", "steps", "collisions")
     }
     return {
         "preset": name,
@@ -206,6 +208,7 @@ def summarize(
         "soft_spl": float(arr["soft_spl"].mean()),
         "dtg": float(np.nanmean(np.where(np.isfinite(arr["dtg_m"]), arr["dtg_m"], np.nan))),
         "mean_steps": float(arr["steps"].mean()),
+        "collisions_mean": float(arr["collisions"].mean()),
         "step_ms_median": float(np.median(times)) if times else 0.0,
         "step_ms_p90": float(np.percentile(times, 90)) if times else 0.0,
         "peak_rss_mb": _peak_rss_mb(),
@@ -229,11 +232,11 @@ def summarize(
 
 def format_table(reports: list[dict[str, object]]) -> str:
     """A plain-text table of reports, one row each."""
-    head = f"{'preset':<30} {'eps':>4} {'SR':>6} {'SPL':>6} {'SoftSPL':>8} {'DTG':>6} {'steps':>6} {'ms p50':>7} {'ms p90':>7} {'RSS MB':>7} {'KFs':>5}"
+    head = f"{'preset':<30} {'eps':>4} {'SR':>6} {'SPL':>6} {'SoftSPL':>8} {'DTG':>6} {'steps':>6} {'bumps':>6} {'ms p50':>7} {'ms p90':>7} {'RSS MB':>7} {'KFs':>5}"
     lines = [head, "-" * len(head)]
     for r in reports:
         lines.append(
             f"{r['preset']!s:<30} {r['episodes']:>4} {r['sr']:>6.3f} {r['spl']:>6.3f} {r['soft_spl']:>8.3f} {r['dtg']:>6.2f} "
-            f"{r['mean_steps']:>6.1f} {r['step_ms_median']:>7.1f} {r['step_ms_p90']:>7.1f} {r['peak_rss_mb']:>7.0f} {r['keyframes_mean']:>5.1f}"
+            f"{r['mean_steps']:>6.1f} {r['collisions_mean']:>6.1f} {r['step_ms_median']:>7.1f} {r['step_ms_p90']:>7.1f} {r['peak_rss_mb']:>7.0f} {r['keyframes_mean']:>5.1f}"
         )
     return "\n".join(lines)

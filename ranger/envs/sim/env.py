@@ -111,6 +111,11 @@ class SimPrivileged:
         return self._env._path_length_m
 
     @property
+    def collisions(self) -> int:
+        """Actions since the last reset that ran into something (a forward move stopped)."""
+        return self._env._collisions
+
+    @property
     def frame_index(self) -> int:
         """Index of the frame that observe() returns now."""
         return self._env._frame_index
@@ -136,6 +141,7 @@ class SimEnv:
         self._cache: tuple[AgentState, RenderOutput] | None = None
         self._last_collided = False
         self._path_length_m = 0.0
+        self._collisions = 0
 
     @cached_property
     def privileged(self) -> SimPrivileged:
@@ -162,6 +168,7 @@ class SimEnv:
         self._frame_index = 0
         self._last_collided = False
         self._path_length_m = 0.0
+        self._collisions = 0
         return self.observe()
 
     def _require_state(self) -> AgentState:
@@ -194,4 +201,5 @@ class SimEnv:
         self._state = out.state
         self._last_collided = out.collided
         self._path_length_m += out.distance_m
+        self._collisions += int(out.collided)
         self._frame_index += 1
