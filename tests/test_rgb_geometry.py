@@ -211,6 +211,29 @@ def test_blocked_move_is_detected_from_the_unchanged_image(apartment: SimWorld) 
     assert np.allclose(geo.T_world_cam[:3, 3], [0, 0, H], atol=1e-6)
 
 
+def test_a_blocked_move_is_detected_when_tracking_fails(apartment: SimWorld) -> None:
+    """Regression: a forward move into a wall whose tracking failed walked the pose on by
+    the commanded step (in scene 4 ep 0, 14 of 60 bumps), and the map's walls moved away
+    from the real ones. The picture then is the last one shifted by the degree or so that a
+    blocked move still turns; a real step also magnifies it. Tracking is made to fail here
+    by asking for more inliers than there are features."""
+    p = _starts(apartment, 1)[0]
+    cfg = MonocularSlamConfig(min_inliers=10**6)
+
+    def run(after: PlanarPose) -> tuple[bool, np.ndarray]:
+        slam = MonocularSlam(apartment.renderer.intrinsics, H, cfg)
+        slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, 0), None)
+        rgb = apartment.renderer.render(after.T_world_cam(H)).rgb
+        geo = slam.track(_frame(rgb, 1), Action.MOVE_FORWARD)
+        assert not geo.tracking_ok
+        return geo.moved, geo.T_world_cam[:3, 3]
+
+    moved, xyz = run(p.moved(0.0, 0.0, math.radians(1.5)))  # bumped, turned 1.5 degrees
+    assert not moved and np.allclose(xyz, [0, 0, H], atol=1e-6)
+    moved, xyz = run(p.moved(0.25, 0.0, 0.0))  # a real step: the prior walks on
+    assert moved and xyz[0] > 0.2
+
+
 def test_ate_agrees_with_evo() -> None:
     from evo.core import metrics
     from evo.core.trajectory import PoseTrajectory3D

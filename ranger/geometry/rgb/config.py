@@ -47,6 +47,13 @@ class MonocularSlamConfig:
             the floor in the point maps (farther ones are dropped).
         static_tolerance: a forward move after which the image changed by less than this
             (mean absolute grey levels) was blocked.
+        lost_blocked_tolerance: a forward move whose tracking failed was blocked when the
+            image, shifted back by its phase correlation (a blocked move still turns a
+            degree or so), differs from the last one by less than this (mean absolute grey
+            levels); otherwise the commanded step is assumed. Tracking fails most often
+            against the wall the robot ran into, and walking the pose on by a step each
+            bump moved the map's walls away from the real ones. In scene 4 ep 0 the blocked
+            moves gave 0.9 (median; 95%: 3.5), the real ones at least 2.1 (5%: 4.1).
         refine_sources: re-fit each plane-sweep pair's relative heading and baseline
             direction on the matches between the two views.
         confirm_depth / confirm_tolerance: only depths that agree with the active
@@ -79,6 +86,7 @@ class MonocularSlamConfig:
     floor_hypothesis_m: float = 3.0
     min_depth_matches: int = 30
     static_tolerance: float = 1.5
+    lost_blocked_tolerance: float = 2.5
     floor_snap: float = 0.2
     confirm_depth: bool = True
     refine_sources: bool = True

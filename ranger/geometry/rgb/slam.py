@@ -59,6 +59,20 @@ def _unchanged(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
     return float(np.abs(a - b).mean()) < tolerance
 
 
+def _unchanged_but_shifted(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
+    """Whether grey image b (float32, 0-255) is image a shifted by a few pixels: the mean
+    absolute difference after undoing the shift that phase correlation finds (border
+    cropped) is below tolerance grey levels. A small turn shifts the picture; a step
+    forward also magnifies it, which no shift undoes."""
+    (dx, dy), _ = cv2.phaseCorrelate(a, b)
+    h, w = a.shape
+    mx, my = int(abs(dx)) + 2, int(abs(dy)) + 2
+    if 2 * mx >= w or 2 * my >= h:
+        return False
+    shifted = cv2.warpAffine(a, np.float32([[1, 0, dx], [0, 1, dy]]), (w, h))
+    return float(np.abs(shifted - b)[my:-my, mx:-mx].mean()) < tolerance
+
+
 class MonocularSlam:
     """GeometryBackend from RGB alone (see the module docstring)."""
 
@@ -162,6 +176,7 @@ class MonocularSlam:
         else:
             pred, sigma = cfg.motion.predict(prev, None if first else action)
         tracking_ok = True
+        blocked_lost = False
         fit: PoseFit | None = None
         static = (
             cfg.visual_correction
@@ -183,7 +198,16 @@ class MonocularSlam:
                     self._relocs += 1
             if fit is None:
                 tracking_ok = False
-                pose = pred
+                blocked_lost = (
+                    action == Action.MOVE_FORWARD
+                    and self._last_gray is not None
+                    and _unchanged_but_shifted(self._last_gray, g_depth, cfg.lost_blocked_tolerance)
+                )
+                pose = (
+                    PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad)
+                    if blocked_lost
+                    else pred
+                )
             else:
                 pose = fit.pose
         if tracking_ok:
@@ -193,7 +217,11 @@ class MonocularSlam:
             self._lost_run += 1
             # the prediction walks on: its uncertainty adds up, and a forward move may as
             # well have been blocked (half a step either way)
-            blocked = cfg.motion.forward_m / 2 if action == Action.MOVE_FORWARD else 0.0
+            blocked = (
+                cfg.motion.forward_m / 2
+                if action == Action.MOVE_FORWARD and not blocked_lost
+                else 0.0
+            )
             self._lost_var = self._lost_var + sigma**2 + np.array([blocked**2, 0.0, 0.0])
             self._lost += 1
         self._pose = pose
@@ -246,7 +274,7 @@ class MonocularSlam:
                     confirmed if confirmed is not None else False, conf, np.minimum(conf, cap)
                 )
             point_map = PointMap(pts.astype(np.float32), conf.astype(np.float32), self._stride)
-        moved = not static
+        moved = not (static or blocked_lost)
         if action == Action.MOVE_FORWARD and cfg.visual_correction and tracking_ok and not first:
             moved = moved and math.hypot(pose.x_m - prev.x_m, pose.y_m - prev.y_m) > 0.1
         return GeometryEstimate(
