@@ -69,7 +69,8 @@ def _unchanged_but_shifted(a: np.ndarray, b: np.ndarray, tolerance: float) -> bo
     mx, my = int(abs(dx)) + 2, int(abs(dy)) + 2
     if 2 * mx >= w or 2 * my >= h:
         return False
-    shifted = cv2.warpAffine(a, np.float32([[1, 0, dx], [0, 1, dy]]), (w, h))
+    shift = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]], dtype=np.float32)
+    shifted = cv2.warpAffine(a, shift, (w, h))
     return float(np.abs(shifted - b)[my:-my, mx:-mx].mean()) < tolerance
 
 
