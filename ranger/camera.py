@@ -40,6 +40,25 @@ class CameraIntrinsics:
             width, height, self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy
         )
 
+    def project(self, points_cam: np.ndarray) -> np.ndarray:
+        """(N, 2) pixel coordinates (u, v) of (N, 3) camera-frame points in front (z > 0)."""
+        z = points_cam[:, 2]
+        return np.stack(
+            [self.fx * points_cam[:, 0] / z + self.cx, self.fy * points_cam[:, 1] / z + self.cy],
+            axis=1,
+        )
+
+    def in_image(self, points_cam: np.ndarray, min_depth_m: float = 0.1) -> np.ndarray:
+        """(N,) whether each camera-frame point lies at least min_depth_m in front and
+        projects inside the image."""
+        ok = points_cam[:, 2] > min_depth_m
+        out = np.zeros(len(points_cam), dtype=bool)
+        uv = self.project(points_cam[ok])
+        out[ok] = (
+            (uv[:, 0] >= 0) & (uv[:, 0] < self.width) & (uv[:, 1] >= 0) & (uv[:, 1] < self.height)
+        )
+        return out
+
     def pixel_rays(self) -> np.ndarray:
         """(H*W, 3) unit ray directions in the camera frame, row-major over pixel centres."""
         u = (np.arange(self.width, dtype=np.float64) + 0.5 - self.cx) / self.fx

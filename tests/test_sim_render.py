@@ -12,6 +12,19 @@ from ranger.envs.sim.renderer import Renderer
 from tests.helpers import box_room_scene
 
 
+def test_projection_into_the_image() -> None:
+    """Pixel rays project back to their pixels; points behind, too near or off the side
+    are not in the image."""
+    intr = CameraIntrinsics.from_hfov(64, 48, 90.0)
+    rays = intr.pixel_rays()
+    uv = intr.project(rays * 2.0)
+    v, u = np.mgrid[0:48, 0:64]
+    assert np.allclose(uv, np.stack([u.ravel() + 0.5, v.ravel() + 0.5], axis=1))
+    pts = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [0.0, 0.0, 0.05], [1.5, 0.0, 1.0]])
+    assert intr.in_image(pts).tolist() == [True, False, False, False]
+    assert intr.in_image(pts, min_depth_m=0.01).tolist() == [True, False, True, False]
+
+
 def test_depth_matches_analytic_box_room() -> None:
     scene = box_room_scene((4.0, 3.0, 2.5))
     intr = CameraIntrinsics.from_hfov(160, 120, 79.0)

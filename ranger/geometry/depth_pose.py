@@ -69,12 +69,7 @@ class DepthPoseGeometry:
             return 0.0
         T_cam_world = np.linalg.inv(T_world_cam)
         pc = pts @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
-        z = pc[:, 2]
-        ok = z > 0.1
-        u = self._intr.fx * pc[ok, 0] / z[ok] + self._intr.cx
-        v = self._intr.fy * pc[ok, 1] / z[ok] + self._intr.cy
-        inside = (u >= 0) & (u < self._intr.width) & (v >= 0) & (v < self._intr.height)
-        return float(inside.sum()) / len(pts)
+        return float(self._intr.in_image(pc).sum()) / len(pts)
 
     def track(self, frame: Frame, action: Action | None) -> GeometryEstimate:
         s = self._stride

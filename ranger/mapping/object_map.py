@@ -307,22 +307,18 @@ def objects_in_view(
         pc = R @ o.center + t
         if not 0.3 < pc[2] < max_range_m:
             continue
-        u = intr.fx * pc[0] / pc[2] + intr.cx
-        v = intr.fy * pc[1] / pc[2] + intr.cy
+        u, v = intr.project(pc[None])[0]
         if not (
             0.1 * intr.width <= u < 0.9 * intr.width and 0.1 * intr.height <= v < 0.9 * intr.height
         ):
             continue
         pts = o.points @ R.T + t
-        z = pts[:, 2]
-        front = z > 0.1
-        pu = intr.fx * pts[front, 0] / z[front] + intr.cx
-        pv = intr.fy * pts[front, 1] / z[front] + intr.cy
-        inside = (pu >= 0) & (pu < intr.width) & (pv >= 0) & (pv < intr.height)
-        if int(inside.sum()) < min_inside * len(z):
+        if int(intr.in_image(pts).sum()) < min_inside * len(pts):
             continue
         r, c = min(int(v / s), h - 1), min(int(u / s), w - 1)
         if point_map.confidence[r, c] >= CONFIDENCE_THRESHOLD:
+            z = pts[:, 2]
+            front = z > 0.1
             nearest = float(z[front].min()) if front.any() else float(pc[2])
             if point_map.points_cam[r, c, 2] + hidden_margin_m < nearest:
                 continue  # something nearer hides it
@@ -347,8 +343,7 @@ def objects_under_boxes(
         return set()
     T_cam_world = np.linalg.inv(T_world_cam)
     R, t = T_cam_world[:3, :3], T_cam_world[:3, 3]
-    intr = intrinsics
-    sx, sy = image_size_px[0] / intr.width, image_size_px[1] / intr.height
+    intr = intrinsics.scaled(*image_size_px)
     out = set()
     for o in objects:
         if o.id not in candidates:
@@ -356,8 +351,7 @@ def objects_under_boxes(
         pc = R @ o.center + t
         if pc[2] <= 0.1:
             continue
-        u = (intr.fx * pc[0] / pc[2] + intr.cx) * sx
-        v = (intr.fy * pc[1] / pc[2] + intr.cy) * sy
+        u, v = intr.project(pc[None])[0]
         label = o.label
         if any(
             d.label == label

@@ -178,6 +178,7 @@ class MonocularSlam:
             pred, sigma = cfg.motion.predict(prev, None if first else action)
         tracking_ok = True
         blocked_lost = False
+        stay = PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad)  # a blocked move
         fit: PoseFit | None = None
         static = (
             cfg.visual_correction
@@ -190,7 +191,7 @@ class MonocularSlam:
         elif static:
             # the picture did not change: the move was blocked (facing a bare wall this is
             # the only evidence there is; tracking would be lost and the prior walk on)
-            pose = PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad)
+            pose = stay
         else:
             fit = self._track_active(feats, pred, sigma, prev, action, video)
             if fit is None:
@@ -204,11 +205,7 @@ class MonocularSlam:
                     and self._last_gray is not None
                     and _unchanged_but_shifted(self._last_gray, g_depth, cfg.lost_blocked_tolerance)
                 )
-                pose = (
-                    PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad)
-                    if blocked_lost
-                    else pred
-                )
+                pose = stay if blocked_lost else pred
             else:
                 pose = fit.pose
         if tracking_ok:
