@@ -374,11 +374,11 @@ class Navigator:
         gets no command. Returns the geometry's estimate."""
         with self.lock:
             self._last_action = None
-            self._integrate(frame)
+            self._integrate(frame, video=True)
             assert self.last_estimate is not None
             return self.last_estimate
 
-    def _integrate(self, frame: Frame) -> None:
+    def _integrate(self, frame: Frame, video: bool = False) -> None:
         self.last_frame = frame
         geo = self.geometry.track(frame, self._last_action)
         self.last_estimate = geo
@@ -416,6 +416,21 @@ class Navigator:
                 self._merge(prior, T)
         if geo.is_keyframe or self.config.settings.perceive_every_frame:
             self._perceive(frame, geo)
+        pc = self.config.place
+        if (
+            video
+            and not geo.is_keyframe
+            and geo.tracking_ok
+            and geo.point_map is not None
+            and not self.place_index.covers(
+                geo.T_world_cam, pc.video_spacing_m, pc.video_spacing_rad
+            )
+        ):
+            self.place_index.add(
+                self.place_index.entry(
+                    frame.rgb, geo.T_world_cam, geo.point_map, self.env.camera_height_m
+                )
+            )
         self.trajectory.append(pose)
 
     def look(self) -> None:

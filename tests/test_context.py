@@ -225,6 +225,63 @@ def test_place_index_locates_a_nearby_view_and_rejects_another_place(
         assert index.locate(rgb, h, 0.0) is None
 
 
+def test_place_index_covers_by_position_and_heading(world: SimWorld) -> None:
+    h = world.config.agent.camera_height_m
+    index = PlaceIndex(world.renderer.intrinsics)
+    rgb, T, pm = _view(world, 2.0, 2.0, 0.3)
+    index.add(index.entry(rgb, T, pm, h))
+    near = T_world_cam_from_agent(2.3, 2.1, 0.45, 0.0, h)
+    assert index.covers(near, 0.5, math.radians(20))
+    assert not index.covers(T_world_cam_from_agent(2.6, 2.0, 0.3, 0.0, h), 0.5, math.radians(20))
+    turned = T_world_cam_from_agent(2.0, 2.0, 0.3 + math.radians(30), 0.0, h)
+    assert not index.covers(turned, 0.5, math.radians(20))
+
+
+def test_a_view_a_meter_back_is_recognised(
+    world: SimWorld,
+    tour: tuple[Path, list],  # type: ignore[type-arg]
+) -> None:
+    """A robot a meter behind where the video passed, looking the same way, is placed (the
+    index's ORB has the full scale pyramid: views a meter apart differ in scale)."""
+    _, poses = tour
+    h = world.config.agent.camera_height_m
+    index = PlaceIndex(world.renderer.intrinsics)
+    found = 0
+    picks = poses[len(poses) // 20 :: len(poses) // 20][:16]
+    for p in picks:
+        rgb, T, pm = _view(world, p.x_m, p.y_m, p.yaw_rad)
+        index.add(index.entry(rgb, T, pm, h))
+    for p in picks:
+        back = (p.x_m - math.cos(p.yaw_rad), p.y_m - math.sin(p.yaw_rad))
+        r, c = world.navgrid.to_cell(*back)
+        nav = world.navgrid.navigable
+        if not (0 <= r < nav.shape[0] and 0 <= c < nav.shape[1] and nav[r, c]):
+            continue
+        rgb, T, _ = _view(world, back[0], back[1], p.yaw_rad)
+        pl = index.locate(rgb, h, 0.0)
+        if pl is not None:
+            err = np.linalg.inv(T) @ pl.T_index_cam
+            assert math.hypot(err[0, 3], err[1, 3]) < 0.2
+            assert abs(math.atan2(err[1, 0], err[0, 0])) < math.radians(3)
+            found += 1
+    assert found >= 6
+
+
+def test_a_video_is_indexed_between_its_keyframes(prior: PriorMap) -> None:
+    """Keyframes follow tracking, which holds over long straight walks; the video's other
+    frames join the place index when no entry is near in position and heading."""
+    entries = prior.index.entries
+    assert len(entries) > len(prior.keyframes)
+    kf_poses = {kf.T_world_cam.tobytes() for kf in prior.keyframes}
+    spacing = PlaceIndex(prior.index.intrinsics).config
+    for k, e in enumerate(entries):
+        if e.T_world_cam.tobytes() in kf_poses:
+            continue
+        earlier = PlaceIndex(prior.index.intrinsics)
+        earlier.entries = list(entries[:k])
+        assert not earlier.covers(e.T_world_cam, spacing.video_spacing_m, spacing.video_spacing_rad)
+
+
 def test_merged_grids_and_objects_land_where_the_transform_puts_them() -> None:
     cfg = GridConfig(size_m=10.0)
     src = OccupancyGrids(cfg, (0.0, 0.0))

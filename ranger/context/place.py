@@ -43,7 +43,13 @@ class PlaceIndexConfig:
     height and pitch, and from zero roll;
     min_confidence: point-map confidence a keyframe point needs to be indexed (below the
     maps' threshold: RANSAC and the checks reject wrong depths, and more points attach
-    more often)."""
+    more often);
+    features: ORB with the full scale pyramid and 31 px patches (the tracker's short pyramid
+    matched no correct feature between views 1 m apart along the view direction);
+    video_spacing_m / video_spacing_rad: a previewed video's frames between keyframes are
+    indexed too when no entry is this close in position or heading (keyframes follow
+    tracking, which holds over long straight walks; a robot must recognise any stretch of
+    the video, and views more than about a meter apart rarely match)."""
 
     tracking_width_px: int = 640
     candidates: int = 4
@@ -54,7 +60,11 @@ class PlaceIndexConfig:
     height_tolerance: float = 0.35
     tilt_tolerance_rad: float = math.radians(8.0)
     min_confidence: float = 1.5
-    features: FeatureConfig = field(default_factory=lambda: FeatureConfig(max_features=1200))
+    features: FeatureConfig = field(
+        default_factory=lambda: FeatureConfig(max_features=2000, levels=8, patch_px=31)
+    )
+    video_spacing_m: float = 0.5
+    video_spacing_rad: float = math.radians(20.0)
     solver: PoseSolverConfig = field(default_factory=PoseSolverConfig)
 
 
@@ -154,6 +164,18 @@ class PlaceIndex:
         pw = pc @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
         pw[~ok] = np.nan
         return PlaceEntry(global_descriptor(g), feats, pw, T_world_cam.copy(), camera_height_m)
+
+    def covers(self, T_world_cam: np.ndarray, meters: float, radians: float) -> bool:
+        """Whether an entry's camera is within meters and radians (heading) of this pose."""
+        yaw = math.atan2(T_world_cam[1, 2], T_world_cam[0, 2])
+        for e in self.entries:
+            T = e.T_world_cam
+            if (
+                math.hypot(T[0, 3] - T_world_cam[0, 3], T[1, 3] - T_world_cam[1, 3]) < meters
+                and abs(wrap(math.atan2(T[1, 2], T[0, 2]) - yaw)) < radians
+            ):
+                return True
+        return False
 
     def add(self, entry: PlaceEntry) -> None:
         self.entries.append(entry)

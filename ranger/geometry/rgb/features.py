@@ -22,12 +22,17 @@ class Features:
 @dataclass(frozen=True)
 class FeatureConfig:
     """max_features: ORB keypoints per frame; max_hamming: descriptor distance accepted;
-    ratio: best / second-best distance for global matching."""
+    ratio: best / second-best distance for global matching; levels / patch_px: the scale
+    pyramid (factor 1.2 per level) and the descriptor's patch (pixels). Frame-to-frame
+    tracking sees little scale change and gets by with a short pyramid and small patches;
+    recognising a place from a meter or two further on needs the full pyramid."""
 
     max_features: int = 600
     fast_threshold: int = 8
     max_hamming: int = 64
     ratio: float = 0.8
+    levels: int = 4
+    patch_px: int = 15
 
 
 class OrbExtractor:
@@ -36,9 +41,9 @@ class OrbExtractor:
         self._orb = cv2.ORB_create(  # type: ignore[attr-defined]
             nfeatures=config.max_features,
             scaleFactor=1.2,
-            nlevels=4,
-            edgeThreshold=15,
-            patchSize=15,
+            nlevels=config.levels,
+            edgeThreshold=config.patch_px,
+            patchSize=config.patch_px,
             fastThreshold=config.fast_threshold,
         )
 
