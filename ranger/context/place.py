@@ -44,8 +44,9 @@ class PlaceIndexConfig:
     min_confidence: point-map confidence a keyframe point needs to be indexed (below the
     maps' threshold: RANSAC and the checks reject wrong depths, and more points attach
     more often);
-    features: ORB with the full scale pyramid and 31 px patches (the tracker's short pyramid
-    matched no correct feature between views 1 m apart along the view direction);
+    features: ORB with the full scale pyramid and 31 px patches (views a meter apart along
+    the view direction differ in scale; with the tracker's short pyramid and small patches
+    fewer of their matches are correct);
     video_spacing_m / video_spacing_rad: a previewed video's frames between keyframes are
     indexed too when no entry is this close in position or heading (keyframes follow
     tracking, which holds over long straight walks; a robot must recognise any stretch of
