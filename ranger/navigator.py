@@ -426,11 +426,7 @@ class Navigator:
                 geo.T_world_cam, pc.video_spacing_m, pc.video_spacing_rad
             )
         ):
-            self.place_index.add(
-                self.place_index.entry(
-                    frame.rgb, geo.T_world_cam, geo.point_map, self.env.camera_height_m
-                )
-            )
+            self._index_place(frame, geo.T_world_cam, geo.point_map)
         self.trajectory.append(pose)
 
     def look(self) -> None:
@@ -559,9 +555,12 @@ class Navigator:
             self.memory.add(kf)
             if self._value is not None:
                 self._value.add_keyframes([kf])
-            self.place_index.add(
-                self.place_index.entry(frame.rgb, geo.T_world_cam, pm, self.env.camera_height_m)
-            )
+            self._index_place(frame, geo.T_world_cam, pm)
+
+    def _index_place(self, frame: Frame, T_world_cam: np.ndarray, point_map: PointMap) -> None:
+        self.place_index.add(
+            self.place_index.entry(frame.rgb, T_world_cam, point_map, self.env.camera_height_m)
+        )
 
     def detect_in_memory(
         self, query: str, cancel: threading.Event | None = None, chunk: int = 8

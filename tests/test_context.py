@@ -253,9 +253,7 @@ def test_a_view_a_meter_back_is_recognised(
         index.add(index.entry(rgb, T, pm, h))
     for p in picks:
         back = (p.x_m - math.cos(p.yaw_rad), p.y_m - math.sin(p.yaw_rad))
-        r, c = world.navgrid.to_cell(*back)
-        nav = world.navgrid.navigable
-        if not (0 <= r < nav.shape[0] and 0 <= c < nav.shape[1] and nav[r, c]):
+        if not world.navgrid.is_navigable(*back):
             continue
         rgb, T, _ = _view(world, back[0], back[1], p.yaw_rad)
         pl = index.locate(rgb, h, 0.0)
@@ -273,7 +271,7 @@ def test_a_video_is_indexed_between_its_keyframes(prior: PriorMap) -> None:
     entries = prior.index.entries
     assert len(entries) > len(prior.keyframes)
     kf_poses = {kf.T_world_cam.tobytes() for kf in prior.keyframes}
-    spacing = PlaceIndex(prior.index.intrinsics).config
+    spacing = prior.index.config
     for k, e in enumerate(entries):
         if e.T_world_cam.tobytes() in kf_poses:
             continue

@@ -168,12 +168,12 @@ class PlaceIndex:
 
     def covers(self, T_world_cam: np.ndarray, meters: float, radians: float) -> bool:
         """Whether an entry's camera is within meters and radians (heading) of this pose."""
-        yaw = math.atan2(T_world_cam[1, 2], T_world_cam[0, 2])
+        p = Pose2D.from_T_world_cam(T_world_cam)
         for e in self.entries:
-            T = e.T_world_cam
+            q = Pose2D.from_T_world_cam(e.T_world_cam)
             if (
-                math.hypot(T[0, 3] - T_world_cam[0, 3], T[1, 3] - T_world_cam[1, 3]) < meters
-                and abs(wrap(math.atan2(T[1, 2], T[0, 2]) - yaw)) < radians
+                math.hypot(q.x_m - p.x_m, q.y_m - p.y_m) < meters
+                and abs(wrap(q.yaw_rad - p.yaw_rad)) < radians
             ):
                 return True
         return False
