@@ -68,3 +68,27 @@ def test_render_is_deterministic_and_textured(small_world) -> None:  # type: ign
     assert len(np.unique(a.rgb.reshape(-1, 3), axis=0)) > 500
     assert np.isfinite(a.depth_m).all()
     assert (a.instance_ids >= 0).all()
+
+
+def test_render_labels_match_the_full_render(small_world) -> None:  # type: ignore[no-untyped-def]
+    """The labels-only pass (a tour video's ground truth) gives render's depth and ids
+    exactly, misses included (from outside the box room, looking away from it)."""
+    w = small_world
+    rows, cols = np.nonzero(w.navgrid.navigable)
+    for k, (yaw, pitch) in enumerate([(0.3, 0.0), (2.0, -0.5), (-1.0, 0.5)]):
+        i = (k + 1) * len(rows) // 4
+        x, y = w.navgrid.to_world(rows[i], cols[i])
+        T = T_world_cam_from_agent(float(x), float(y), yaw, pitch, 0.88)
+        full, labels = w.renderer.render(T), w.renderer.render_labels(T)
+        for name in ("depth_m", "instance_ids", "category_ids"):
+            a, b = getattr(full, name), getattr(labels, name)
+            assert a.dtype == b.dtype and np.array_equal(a, b), name
+        assert not hasattr(labels, "rgb")
+    scene = box_room_scene()
+    r = Renderer(scene, CameraIntrinsics.from_hfov(80, 60, 79.0))
+    T = T_world_cam_from_agent(2.0, -5.0, -math.pi / 2, 0.0, 0.88)
+    full, labels = r.render(T), r.render_labels(T)
+    assert (labels.instance_ids == -1).all() and (labels.category_ids == -1).all()
+    assert np.isinf(labels.depth_m).all()
+    assert np.array_equal(full.instance_ids, labels.instance_ids)
+    assert np.array_equal(full.depth_m, labels.depth_m)

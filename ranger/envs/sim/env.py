@@ -15,7 +15,7 @@ from ranger.envs.base import Action, Frame
 from ranger.envs.sim.agent import AgentState, apply_action
 from ranger.envs.sim.config import SimConfig
 from ranger.envs.sim.navgrid import NavGrid, build_navgrid, view_points
-from ranger.envs.sim.renderer import Renderer, RenderOutput
+from ranger.envs.sim.renderer import LabelOutput, Renderer, RenderOutput
 from ranger.envs.sim.scene import Scene
 
 
@@ -81,7 +81,7 @@ class SimView(Protocol):
     @property
     def frame_index(self) -> int: ...
 
-    def render(self) -> RenderOutput: ...
+    def render(self) -> LabelOutput: ...
 
 
 class SimPrivileged:

@@ -1,6 +1,8 @@
 """CPU ray-cast renderer (open3d RaycastingScene + the compiled shading pass).
 
-One cast gives the RGB image and, from the same hits, depth, instance and category ids.
+One cast gives the RGB image and, from the same hits, depth, instance and category ids;
+render_labels skips the shading where only the ground truth is wanted (a tour video's frames
+come from the file).
 """
 
 from __future__ import annotations
@@ -21,14 +23,20 @@ ROOM_GRID_RES_M = 0.1
 
 
 @dataclass(frozen=True, eq=False)
-class RenderOutput:
-    """Images of one view. depth_m is z-depth along the optical axis (inf where nothing is hit);
-    instance_ids / category_ids are -1 where nothing is hit."""
+class LabelOutput:
+    """Ground-truth images of one view. depth_m is z-depth along the optical axis (inf where
+    nothing is hit); instance_ids / category_ids are -1 where nothing is hit."""
 
-    rgb: np.ndarray
     depth_m: np.ndarray
     instance_ids: np.ndarray
     category_ids: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class RenderOutput(LabelOutput):
+    """The ground truth of a view and its (H, W, 3) uint8 RGB image."""
+
+    rgb: np.ndarray
 
 
 def room_grid(scene: Scene, res_m: float = ROOM_GRID_RES_M) -> tuple[np.ndarray, np.ndarray]:
@@ -119,5 +127,23 @@ class Renderer:
             cat,
         )
         return RenderOutput(
-            rgb.reshape(h, w, 3), depth.reshape(h, w), inst.reshape(h, w), cat.reshape(h, w)
+            depth_m=depth.reshape(h, w),
+            instance_ids=inst.reshape(h, w),
+            category_ids=cat.reshape(h, w),
+            rgb=rgb.reshape(h, w, 3),
         )
+
+    def render_labels(self, T_world_cam: np.ndarray) -> LabelOutput:
+        """Depth, instance and category ids of one view, as render gives them, without
+        shading the colours (a third of a render's time)."""
+        hits = self.cast(T_world_cam)
+        h, w = self.intrinsics.height, self.intrinsics.width
+        t = hits["t_hit"].ravel()
+        prim = hits["primitive_ids"].ravel().astype(np.int64)
+        hit = np.isfinite(t) & (prim < len(self._face_instance))
+        inst = np.full(t.shape, -1, dtype=np.int32)
+        inst[hit] = self._face_instance[prim[hit]]
+        cat = np.full(t.shape, -1, dtype=np.int32)
+        cat[hit] = self._instance_category[inst[hit]]
+        depth = np.where(hit, t * self._z_cam, np.float32(np.inf)).astype(np.float32)
+        return LabelOutput(depth.reshape(h, w), inst.reshape(h, w), cat.reshape(h, w))

@@ -22,7 +22,7 @@ from ranger.camera import T_world_cam_from_agent
 from ranger.envs.base import Frame
 from ranger.envs.sim.env import SimWorld
 from ranger.envs.sim.navgrid import NavGrid
-from ranger.envs.sim.renderer import RenderOutput
+from ranger.envs.sim.renderer import LabelOutput
 from ranger.planning.fmm import descend
 
 VIDEO_POSES_FORMAT = "ranger-video-poses"
@@ -276,7 +276,7 @@ class TourPlayback:
         self._world = world
         self._poses = poses
         self._index = -1
-        self._cache: tuple[int, RenderOutput] | None = None
+        self._cache: tuple[int, LabelOutput] | None = None
 
     @classmethod
     def for_video(cls, world: SimWorld, video: Path | str) -> TourPlayback:
@@ -302,9 +302,13 @@ class TourPlayback:
             self._index = f.index
             yield f
 
-    def render(self) -> RenderOutput:
+    def render(self) -> LabelOutput:
+        """The current frame's ground truth (its RGB is the video's own)."""
         if self._cache is None or self._cache[0] != self._index:
-            self._cache = (self._index, self._world.renderer.render(self._poses[self._index]))
+            self._cache = (
+                self._index,
+                self._world.renderer.render_labels(self._poses[self._index]),
+            )
         return self._cache[1]
 
     def depth_and_pose(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
