@@ -77,9 +77,12 @@ def T_world_cam_from_agent(
     """
     cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
     cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
-    forward = np.array([cy * cp, sy * cp, sp])
+    fx, fy, fz = cy * cp, sy * cp, sp
+    forward = np.array([fx, fy, fz])
     right = np.array([sy, -cy, 0.0])
-    down = np.cross(forward, right)
+    # forward x right, written out: np.cross costs more than the rest of this function,
+    # and pose solvers call it thousands of times a frame
+    down = np.array([fy * 0.0 - fz * -cy, fz * sy - fx * 0.0, fx * -cy - fy * sy])
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2] = right, down, forward
     T[:3, 3] = (x_m, y_m, height_m)

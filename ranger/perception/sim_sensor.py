@@ -216,6 +216,13 @@ class SimSemanticDetector:
         return dets
 
 
+def _extent(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) pixel extent of a non-empty mask, end-exclusive (row and column
+    projections: cheaper than listing the pixels)."""
+    cols, rows = np.flatnonzero(mask.any(axis=0)), np.flatnonzero(mask.any(axis=1))
+    return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
+
+
 class SimMaskSegmenter:
     """Masks inside boxes from the instance image: the box's dominant object."""
 
@@ -229,6 +236,7 @@ class SimMaskSegmenter:
         (point_map is not needed)."""
         inst, _ = self._sem.instances(frame)
         masks = []
+        boxes: dict[int, tuple[int, int, int, int]] = {}  # image extent of each instance
         for d in detections:
             x0, y0, x1, y1 = (int(round(v)) for v in d.box_xyxy)
             sub = inst[y0:y1, x0:x1]
@@ -236,8 +244,9 @@ class SimMaskSegmenter:
             ids = np.unique(sub[sub >= 0])
             best, best_iou = -1, 0.0
             for iid in ids:
-                rows, cols = np.nonzero(inst == iid)
-                bx0, by0, bx1, by1 = cols.min(), rows.min(), cols.max() + 1, rows.max() + 1
+                if iid not in boxes:
+                    boxes[iid] = _extent(inst == iid)
+                bx0, by0, bx1, by1 = boxes[iid]
                 ix = max(0, min(x1, bx1) - max(x0, bx0))
                 iy = max(0, min(y1, by1) - max(y0, by0))
                 inter = ix * iy

@@ -17,7 +17,7 @@ from ranger.envs.sim.categories import category_id
 from ranger.envs.sim.materials import material_table
 from ranger.envs.sim.raycast import cast_rays, make_raycasting_scene
 from ranger.envs.sim.scene import Scene
-from ranger.envs.sim.shading import rotate_rays, shade
+from ranger.envs.sim.shading import label_hits, rotate_rays, shade
 
 ROOM_GRID_RES_M = 0.1
 
@@ -138,12 +138,18 @@ class Renderer:
         shading the colours (a third of a render's time)."""
         hits = self.cast(T_world_cam)
         h, w = self.intrinsics.height, self.intrinsics.width
-        t = hits["t_hit"].ravel()
-        prim = hits["primitive_ids"].ravel().astype(np.int64)
-        hit = np.isfinite(t) & (prim < len(self._face_instance))
-        inst = np.full(t.shape, -1, dtype=np.int32)
-        inst[hit] = self._face_instance[prim[hit]]
-        cat = np.full(t.shape, -1, dtype=np.int32)
-        cat[hit] = self._instance_category[inst[hit]]
-        depth = np.where(hit, t * self._z_cam, np.float32(np.inf)).astype(np.float32)
+        n = h * w
+        depth = np.empty(n, dtype=np.float32)
+        inst = np.empty(n, dtype=np.int32)
+        cat = np.empty(n, dtype=np.int32)
+        label_hits(
+            hits["t_hit"],
+            hits["primitive_ids"],
+            self._face_instance,
+            self._instance_category,
+            self._z_cam,
+            depth,
+            inst,
+            cat,
+        )
         return LabelOutput(depth.reshape(h, w), inst.reshape(h, w), cat.reshape(h, w))

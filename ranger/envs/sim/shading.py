@@ -227,6 +227,33 @@ def shade(
 
 
 @nb.njit(cache=True, parallel=True)
+def label_hits(
+    t_hit: np.ndarray,
+    prim: np.ndarray,
+    face_instance: np.ndarray,
+    instance_category: np.ndarray,
+    z_cam: np.ndarray,
+    out_depth: np.ndarray,
+    out_instance: np.ndarray,
+    out_category: np.ndarray,
+) -> None:
+    """shade's z-depth, instance and category of N rays, without the colours."""
+    nf = face_instance.shape[0]
+    for i in nb.prange(t_hit.shape[0]):
+        t = t_hit[i]
+        f = prim[i]
+        if not math.isfinite(t) or f >= nf:
+            out_depth[i] = np.inf
+            out_instance[i] = -1
+            out_category[i] = -1
+            continue
+        inst = face_instance[f]
+        out_depth[i] = t * z_cam[i]
+        out_instance[i] = inst
+        out_category[i] = instance_category[inst]
+
+
+@nb.njit(cache=True, parallel=True)
 def rotate_rays(rays_cam: np.ndarray, T_world_cam: np.ndarray, out: np.ndarray) -> None:
     """Fill out (N, 6) with world-frame ray origins and directions (avoids BLAS threads that
     would spin and steal the cores from the ray caster)."""

@@ -99,10 +99,11 @@ def match_global(
     if len(ref) < 2 or len(cur) < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     d = _distances(ref.desc, cur.desc)
-    order = np.argsort(d, axis=1)[:, :2]
     i = np.arange(len(ref))
-    best, second = d[i, order[:, 0]], d[i, order[:, 1]]
-    j = order[:, 0]
+    j = d.argmin(axis=1)
+    best = d[i, j]
+    # the runner-up's distance (a tie with the best fails the ratio test, whichever wins)
+    second = np.partition(d, 1, axis=1)[:, 1]
     ok = (best <= max_hamming) & (best < ratio * np.maximum(second, 1e-6))
     ok &= d.argmin(axis=0)[j] == i
     return i[ok], j[ok]

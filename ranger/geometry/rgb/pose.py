@@ -81,7 +81,10 @@ class MatchSet:
 def _project(K: np.ndarray, P: np.ndarray) -> np.ndarray:
     """(M, 2) pixels of camera points (depths clamped to 5 cm: behind stays finite)."""
     z = np.maximum(P[:, 2], 0.05)
-    return np.c_[P[:, 0] / z, P[:, 1] / z] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    out = np.empty((len(P), 2))
+    out[:, 0] = P[:, 0] / z * K[0, 0] + K[0, 2]
+    out[:, 1] = P[:, 1] / z * K[1, 1] + K[1, 2]
+    return out
 
 
 class _Residuals:
