@@ -82,7 +82,9 @@ def match_guided(
     if len(ref) == 0 or len(cur) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     d = _distances(ref.desc, cur.desc)
-    sq = ((predicted_uv[:, None, :] - cur.uv[None, :, :]) ** 2).sum(-1)
+    dx = predicted_uv[:, 0, None] - cur.uv[None, :, 0]
+    dy = predicted_uv[:, 1, None] - cur.uv[None, :, 1]
+    sq = dx * dx + dy * dy  # no (N, M, 2) temporary
     d[~np.isfinite(sq) | (sq > radius_px * radius_px)] = 1e9
     j = d.argmin(axis=1)
     i = np.arange(len(ref))
