@@ -540,6 +540,10 @@ class Navigator:
             pts = pm.confident_world_points(geo.T_world_cam)
             pts = pts[:: max(1, len(pts) // mc.points_per_keyframe)].astype(np.float32)
             kept = resize_to_width(frame.rgb, mc.image_width_px) if mc.keep_images else None
+            strips = strip_of = None
+            if mc.value_strips > 1:
+                strips = self.embedder.embed_strips(frame, mc.value_strips)
+                strip_of = self._strip_of(pts, geo.T_world_cam, w, mc.value_strips)
             kf = Keyframe(
                 self.memory.next_index(),
                 frame.index,
@@ -551,11 +555,22 @@ class Navigator:
                 frozenset(prompt),
                 kept,
                 pm if mc.keep_images else None,
+                strips,
+                strip_of,
             )
             self.memory.add(kf)
             if self._value is not None:
                 self._value.add_keyframes([kf])
             self._index_place(frame, geo.T_world_cam, pm)
+
+    def _strip_of(
+        self, points_world: np.ndarray, T_world_cam: np.ndarray, width_px: int, n: int
+    ) -> np.ndarray:
+        """(N,) int8: the vertical strip (of n across width_px) each world point projects to."""
+        cam = (points_world.astype(np.float64) - T_world_cam[:3, 3]) @ T_world_cam[:3, :3]
+        z = np.maximum(cam[:, 2], 1e-6)
+        u = self.intrinsics.fx * cam[:, 0] / z + self.intrinsics.cx
+        return np.clip((u * n / width_px).astype(np.int64), 0, n - 1).astype(np.int8)
 
     def _index_place(self, frame: Frame, T_world_cam: np.ndarray, point_map: PointMap) -> None:
         self.place_index.add(

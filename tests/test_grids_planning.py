@@ -81,6 +81,39 @@ def test_value_map_projects_keyframes_and_objects() -> None:
     assert math.isclose(float(vm.values([weak])[r, c]), 0.6, rel_tol=1e-6)
 
 
+def test_value_map_projects_each_strip_through_its_own_points() -> None:
+    """A keyframe with strip embeddings: each point takes its strip's similarity (a doorway
+    on one side of the view gets what is seen through it); the max over keyframes holds
+    per cell, also for several points in one cell."""
+    g = _grids()
+    goal = np.array([1.0, 0.0], dtype=np.float32)
+    vm = ValueMap(g, goal)
+    pts = np.array([[0.5, 0.5, 0.0], [0.52, 0.5, 0.0], [-0.5, 0.5, 0.0]], dtype=np.float32)
+    strips = np.array([[0.9, np.sqrt(1 - 0.81)], [0.2, np.sqrt(1 - 0.04)]], np.float32)
+    kf = Keyframe(
+        0,
+        0,
+        np.zeros((6, 8, 3), np.uint8),
+        np.eye(4),
+        pts,
+        np.array([0.6, 0.8], np.float32),
+        (),
+        strip_embeddings=strips,
+        point_strips=np.array([1, 0, 1], np.int8),  # the first two share a cell
+    )
+    vm.add_keyframes([kf])
+    v = vm.values([])
+    assert math.isclose(float(v[g.to_cell(0.5, 0.5)]), 0.9, rel_tol=1e-6)
+    assert math.isclose(float(v[g.to_cell(-0.5, 0.5)]), 0.2, rel_tol=1e-6)
+    whole = Keyframe(1, 1, kf.thumbnail, np.eye(4), pts, np.array([0.6, 0.8], np.float32), ())
+    vm.add_keyframes([whole])
+    v = vm.values([])
+    assert math.isclose(float(v[g.to_cell(-0.5, 0.5)]), 0.6, rel_tol=1e-6)
+    assert math.isclose(float(v[g.to_cell(0.5, 0.5)]), 0.9, rel_tol=1e-6)
+    with pytest.raises(ValueError, match="value_strips"):
+        KeyframeMemory(MemoryConfig(value_strips=0))
+
+
 def test_fmm_action_choice() -> None:
     g = _grids()
     _room(g)

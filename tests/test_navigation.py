@@ -67,6 +67,15 @@ def test_semantic_sensor(world: SimWorld, text: MiniLMTextEncoder) -> None:
     emb = SimEmbedder(env.privileged, text)
     f = emb.embed_regions(frame, [bed_mask])[0]
     assert f @ text.encode(["bed"])[0] > 0.99
+    # strips: the one that shows most of the bed is the most bed-like, and each strip is
+    # a view of its own (all of them equal the whole view's embedding when cut into one)
+    strips = emb.embed_strips(frame, 3)
+    assert strips.shape == (3, emb.dim)
+    cols = np.nonzero(inst == bed.id)[1]
+    most = int(np.bincount(np.minimum(cols * 3 // inst.shape[1], 2), minlength=3).argmax())
+    s_bed = strips @ text.encode(["bed"])[0]
+    assert int(s_bed.argmax()) == most
+    assert np.allclose(emb.embed_strips(frame, 1)[0], emb.embed_frame(frame), atol=1e-6)
     # free text grounds to categories; noise is seeded
     grounded = clean.grounded_categories("a place to sleep")
     assert (

@@ -234,6 +234,11 @@ def test_clip_embeddings(tiny_models, sim_view) -> None:  # type: ignore[no-unty
     assert np.allclose(t[0], t[2]) and not np.allclose(t[0], t[1])
     v = emb.embed_frame(frame)
     assert v.shape == (16,) and abs(np.linalg.norm(v) - 1) < 1e-5
+    # strips are crops of the view: one strip is the whole view, three differ from it
+    assert np.allclose(emb.embed_strips(frame, 1)[0], v, atol=1e-5)
+    st = emb.embed_strips(frame, 3)
+    assert st.shape == (3, 16) and np.allclose(np.linalg.norm(st, axis=1), 1, atol=1e-5)
+    assert not np.allclose(st[0], st[2], atol=1e-3)
     m = np.zeros((frame.height, frame.width), bool)
     m[50:90, 100:180] = True
     r = emb.embed_regions(frame, [m, np.zeros_like(m)])

@@ -2,7 +2,8 @@
 
 V(cell) = max(s_obj, s_img): s_obj is the cosine similarity between the goal embedding and a
 fused object's feature, projected through the object's points; s_img the similarity with a
-keyframe's image embedding, projected through the keyframe's confident points. Unobserved
+keyframe's image embedding, projected through the keyframe's confident points (with strip
+embeddings, each vertical strip's similarity through the points seen in it). Unobserved
 cells have no value (NaN).
 """
 
@@ -33,6 +34,10 @@ class ValueMap:
             self._seen.add(kf.index)
             rows, cols, ok = self.grids.cells_of(kf.points_world)
             if not ok.any():
+                continue
+            if kf.strip_embeddings is not None and kf.point_strips is not None:
+                s_strip = (kf.strip_embeddings @ self.goal).astype(np.float32)
+                np.fmax.at(self._img, (rows[ok], cols[ok]), s_strip[kf.point_strips[ok]])
                 continue
             s = float(kf.embedding @ self.goal)
             cur = self._img[rows[ok], cols[ok]]

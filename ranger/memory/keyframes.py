@@ -27,7 +27,10 @@ from ranger.perception.base import Detection
 class Keyframe:
     """A keyframe: small RGB thumbnail, pose, confident world points (subsampled, meters),
     image embedding, the detections made on it and the queries the detector was prompted
-    with; image and point_map only when the memory keeps images."""
+    with; image and point_map only when the memory keeps images. strip_embeddings: (S, dim)
+    embeddings of the view's S vertical strips, left to right, and point_strips: (N,) the
+    strip each of points_world was seen in (the value map projects each strip's similarity
+    through its own points; None: the whole view's embedding for all of them)."""
 
     index: int
     frame_index: int
@@ -39,18 +42,24 @@ class Keyframe:
     prompted: frozenset[str] = frozenset()
     image: np.ndarray | None = None
     point_map: PointMap | None = None
+    strip_embeddings: np.ndarray | None = None
+    point_strips: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
 class MemoryConfig:
     """Bound on the bank, thumbnail size (px), points kept per keyframe, and whether the
-    RGB (at image_width_px) and point map are kept for detecting new goals later."""
+    RGB (at image_width_px) and point map are kept for detecting new goals later;
+    value_strips: vertical strips of each keyframe embedded on their own for the value map
+    (a doorway at one side of the view gets the value of what is seen through it, not of
+    the whole view; 1: the whole view only)."""
 
     max_keyframes: int = 300
     thumbnail_px: tuple[int, int] = (80, 60)
     points_per_keyframe: int = 1500
     keep_images: bool = False
     image_width_px: int = 320
+    value_strips: int = 3
 
 
 def pose_distance(a: np.ndarray, b: np.ndarray) -> float:
@@ -67,6 +76,8 @@ class KeyframeMemory:
         self.config = config or MemoryConfig()
         if self.config.max_keyframes < 2:
             raise ValueError("max_keyframes must be >= 2")
+        if self.config.value_strips < 1:
+            raise ValueError("value_strips must be >= 1")
         self._kfs: list[Keyframe] = []
         self._next = 0
         self.dropped = 0

@@ -63,6 +63,11 @@ class Embedder(Protocol):
         """(N, dim) unit vectors of masked regions (crops) of the view."""
         ...
 
+    def embed_strips(self, frame: Frame, n: int) -> np.ndarray:
+        """(n, dim) unit vectors of the view cut into n equal vertical strips, left to
+        right, each embedded as a view of its own (zero where a strip shows nothing)."""
+        ...
+
 
 class FloorSegmenter(Protocol):
     """Image -> where the floor is: an (H, W) boolean mask (any resolution; the navigator

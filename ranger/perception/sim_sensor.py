@@ -31,6 +31,7 @@ images and texts in one space, views of a bathroom close to "toilet" - without w
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -309,7 +310,18 @@ class SimEmbedder:
         """Area-weighted label embedding of the objects in view (walls, floor and ceiling are
         left out: they fill most of every view and would make all views alike)."""
         inst, _ = self._sem.instances(frame)
-        sub = inst[2::4, 2::4]
+        return self._embed_view(inst[2::4, 2::4])
+
+    def embed_strips(self, frame: Frame, n: int) -> np.ndarray:
+        """embed_frame of each of n vertical strips of the view."""
+        inst, _ = self._sem.instances(frame)
+        w = inst.shape[1]
+        edges = [round(k * w / n) for k in range(n + 1)]
+        return np.stack(
+            [self._embed_view(inst[2::4, a + 2 : b : 4]) for a, b in itertools.pairwise(edges)]
+        )
+
+    def _embed_view(self, sub: np.ndarray) -> np.ndarray:
         vals = sub[sub >= 0]
         if vals.size == 0:
             return np.zeros(self.dim, dtype=np.float32)

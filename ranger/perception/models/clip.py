@@ -7,6 +7,7 @@ padded to a square with grey so the processor's centre crop cuts nothing off.
 
 from __future__ import annotations
 
+import itertools
 import threading
 from collections.abc import Sequence
 
@@ -94,6 +95,13 @@ class ClipEmbedder:
 
     def embed_frame(self, frame: Frame) -> np.ndarray:
         return self._embed_images([pad_square(frame.rgb)])[0]
+
+    def embed_strips(self, frame: Frame, n: int) -> np.ndarray:
+        w = frame.rgb.shape[1]
+        edges = [round(k * w / n) for k in range(n + 1)]
+        return self._embed_images(
+            [pad_square(frame.rgb[:, a:b]) for a, b in itertools.pairwise(edges)]
+        )
 
     def embed_regions(self, frame: Frame, masks: Sequence[np.ndarray]) -> np.ndarray:
         crops, where = [], []
