@@ -40,7 +40,7 @@ from ranger.mapping.object_map import (
     objects_under_boxes,
 )
 from ranger.mapping.value_map import ValueMap
-from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
+from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig, point_strips
 from ranger.perception.base import (
     BatchDetector,
     Detection,
@@ -543,7 +543,7 @@ class Navigator:
             strips = strip_of = None
             if mc.value_strips > 1:
                 strips = self.embedder.embed_strips(frame, mc.value_strips)
-                strip_of = self._strip_of(pts, geo.T_world_cam, w, mc.value_strips)
+                strip_of = point_strips(pts, geo.T_world_cam, self.intrinsics, mc.value_strips)
             kf = Keyframe(
                 self.memory.next_index(),
                 frame.index,
@@ -562,15 +562,6 @@ class Navigator:
             if self._value is not None:
                 self._value.add_keyframes([kf])
             self._index_place(frame, geo.T_world_cam, pm)
-
-    def _strip_of(
-        self, points_world: np.ndarray, T_world_cam: np.ndarray, width_px: int, n: int
-    ) -> np.ndarray:
-        """(N,) int8: the vertical strip (of n across width_px) each world point projects to."""
-        cam = (points_world.astype(np.float64) - T_world_cam[:3, 3]) @ T_world_cam[:3, :3]
-        z = np.maximum(cam[:, 2], 1e-6)
-        u = self.intrinsics.fx * cam[:, 0] / z + self.intrinsics.cx
-        return np.clip((u * n / width_px).astype(np.int64), 0, n - 1).astype(np.int8)
 
     def _index_place(self, frame: Frame, T_world_cam: np.ndarray, point_map: PointMap) -> None:
         self.place_index.add(

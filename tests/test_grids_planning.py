@@ -8,12 +8,13 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from ranger.camera import CameraIntrinsics, T_world_cam_from_agent
 from ranger.envs.base import Action
 from ranger.geometry.base import GeometryEstimate, PointMap
 from ranger.mapping.grids import DEPTH_IGNORED, GridConfig, OccupancyGrids
 from ranger.mapping.object_map import MappedObject
 from ranger.mapping.value_map import ValueMap
-from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig
+from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig, point_strips
 from ranger.planning.fmm import FMMPlanner, Pose2D, line_free
 from ranger.planning.high_level import (
     HierarchicalPlanner,
@@ -112,6 +113,18 @@ def test_value_map_projects_each_strip_through_its_own_points() -> None:
     assert math.isclose(float(v[g.to_cell(0.5, 0.5)]), 0.9, rel_tol=1e-6)
     with pytest.raises(ValueError, match="value_strips"):
         KeyframeMemory(MemoryConfig(value_strips=0))
+
+
+def test_point_strips_follow_the_image_columns() -> None:
+    """A camera at (1, 2) looking along +y: a point ahead is in the middle strip, one to
+    its left (-x) in the first, one to its right in the last; off the side clips."""
+    intr = CameraIntrinsics.from_hfov(640, 480, 90.0)
+    T = T_world_cam_from_agent(1.0, 2.0, math.pi / 2, 0.0, 0.88)
+    pts = np.array(
+        [[1.0, 5.0, 0.88], [0.0, 4.0, 0.88], [2.0, 4.0, 0.5], [-9.0, 3.0, 0.88]], np.float32
+    )
+    assert point_strips(pts, T, intr, 3).tolist() == [1, 0, 2, 0]
+    assert point_strips(pts, T, intr, 1).tolist() == [0, 0, 0, 0]
 
 
 def test_fmm_action_choice() -> None:

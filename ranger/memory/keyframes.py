@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ranger.camera import CameraIntrinsics
 from ranger.geometry.base import PointMap
 from ranger.perception.base import Detection
 
@@ -60,6 +61,16 @@ class MemoryConfig:
     keep_images: bool = False
     image_width_px: int = 320
     value_strips: int = 3
+
+
+def point_strips(
+    points_world: np.ndarray, T_world_cam: np.ndarray, intrinsics: CameraIntrinsics, n: int
+) -> np.ndarray:
+    """(N,) int8: which of n equal vertical strips of the image each world point (meters)
+    projects into (points off the side go to the nearest strip)."""
+    cam = (points_world.astype(np.float64) - T_world_cam[:3, 3]) @ T_world_cam[:3, :3]
+    u = intrinsics.fx * cam[:, 0] / np.maximum(cam[:, 2], 1e-6) + intrinsics.cx
+    return np.clip((u * n / intrinsics.width).astype(np.int64), 0, n - 1).astype(np.int8)
 
 
 def pose_distance(a: np.ndarray, b: np.ndarray) -> float:
