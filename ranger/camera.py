@@ -80,8 +80,9 @@ def T_world_cam_from_agent(
     fx, fy, fz = cy * cp, sy * cp, sp
     forward = np.array([fx, fy, fz])
     right = np.array([sy, -cy, 0.0])
-    # forward x right, written out: np.cross costs more than the rest of this function,
-    # and pose solvers call it thousands of times a frame
+    # forward x right written out term for term as np.cross computes it (the same bits,
+    # zero terms included): np.cross costs more than the rest of this function, and pose
+    # solvers call it thousands of times a frame
     down = np.array([fy * 0.0 - fz * -cy, fz * sy - fx * 0.0, fx * -cy - fy * sy])
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2] = right, down, forward

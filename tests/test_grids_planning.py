@@ -15,6 +15,7 @@ from ranger.mapping.grids import DEPTH_IGNORED, GridConfig, OccupancyGrids
 from ranger.mapping.object_map import MappedObject
 from ranger.mapping.value_map import ValueMap
 from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig, point_strips
+from ranger.perception.base import strip_edges
 from ranger.planning.fmm import FMMPlanner, Pose2D, line_free
 from ranger.planning.high_level import (
     HierarchicalPlanner,
@@ -125,6 +126,14 @@ def test_point_strips_follow_the_image_columns() -> None:
     )
     assert point_strips(pts, T, intr, 3).tolist() == [1, 0, 2, 0]
     assert point_strips(pts, T, intr, 1).tolist() == [0, 0, 0, 0]
+    # the strips are the embedders' (strip_edges): 640 / 3 px puts column 213 in the
+    # second strip, 212 in the first
+    edges = strip_edges(640, 3)
+    assert edges == [0, 213, 427, 640]
+    near = np.array(
+        [[1.0 + (u - intr.cx) * 2.0 / intr.fx, 4.0, 0.88] for u in (212.8, 213.2)], np.float32
+    )
+    assert point_strips(near, T, intr, 3).tolist() == [0, 1]
 
 
 def test_fmm_action_choice() -> None:

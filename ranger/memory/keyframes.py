@@ -21,7 +21,7 @@ import numpy as np
 
 from ranger.camera import CameraIntrinsics
 from ranger.geometry.base import PointMap
-from ranger.perception.base import Detection
+from ranger.perception.base import Detection, strip_edges
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,11 +66,12 @@ class MemoryConfig:
 def point_strips(
     points_world: np.ndarray, T_world_cam: np.ndarray, intrinsics: CameraIntrinsics, n: int
 ) -> np.ndarray:
-    """(N,) int8: which of n equal vertical strips of the image each world point (meters)
-    projects into (points off the side go to the nearest strip)."""
+    """(N,) int8: which of n vertical strips of the image (strip_edges, as the embedders cut
+    them) each world point (meters) projects into; points off the side go to the nearest."""
     cam = (points_world.astype(np.float64) - T_world_cam[:3, 3]) @ T_world_cam[:3, :3]
     u = intrinsics.fx * cam[:, 0] / np.maximum(cam[:, 2], 1e-6) + intrinsics.cx
-    return np.clip((u * n / intrinsics.width).astype(np.int64), 0, n - 1).astype(np.int8)
+    k = np.searchsorted(strip_edges(intrinsics.width, n), u, side="right") - 1
+    return np.clip(k, 0, n - 1).astype(np.int8)
 
 
 def pose_distance(a: np.ndarray, b: np.ndarray) -> float:

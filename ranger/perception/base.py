@@ -69,6 +69,12 @@ class Embedder(Protocol):
         ...
 
 
+def strip_edges(width_px: int, n: int) -> list[int]:
+    """Column boundaries of n equal vertical strips of an image width_px wide (n + 1 of them,
+    0 to width_px): strip k is the columns edges[k] to edges[k + 1] - 1."""
+    return [round(k * width_px / n) for k in range(n + 1)]
+
+
 class FloorSegmenter(Protocol):
     """Image -> where the floor is: an (H, W) boolean mask (any resolution; the navigator
     samples it at the camera's). Feeds the floor scan (mapping/floor_scan.py)."""

@@ -43,7 +43,7 @@ from ranger.envs.base import Frame
 from ranger.envs.sim.categories import ALL_CATEGORIES, STRUCTURE_CATEGORIES, RoomType
 from ranger.envs.sim.env import SimView
 from ranger.geometry.base import PointMap
-from ranger.perception.base import Detection, Perception, normalize
+from ranger.perception.base import Detection, Perception, normalize, strip_edges
 from ranger.perception.text_encoder import MiniLMTextEncoder
 
 #: plausible confusions of the semantic sensor: true category -> {reported: weight}
@@ -316,7 +316,7 @@ class SimEmbedder:
         """embed_frame of each of n vertical strips of the view."""
         inst, _ = self._sem.instances(frame)
         w = inst.shape[1]
-        edges = [round(k * w / n) for k in range(n + 1)]
+        edges = strip_edges(w, n)
         return np.stack(
             [self._embed_view(inst[2::4, a + 2 : b : 4]) for a, b in itertools.pairwise(edges)]
         )

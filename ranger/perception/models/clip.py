@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from ranger.envs.base import Frame
-from ranger.perception.base import normalize
+from ranger.perception.base import normalize, strip_edges
 from ranger.perception.models.config import EmbedderConfig
 from ranger.perception.models.loading import RuntimeConfig, load_with_processor
 
@@ -98,7 +98,7 @@ class ClipEmbedder:
 
     def embed_strips(self, frame: Frame, n: int) -> np.ndarray:
         w = frame.rgb.shape[1]
-        edges = [round(k * w / n) for k in range(n + 1)]
+        edges = strip_edges(w, n)
         return self._embed_images(
             [pad_square(frame.rgb[:, a:b]) for a, b in itertools.pairwise(edges)]
         )
