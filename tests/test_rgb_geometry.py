@@ -19,8 +19,9 @@ from ranger.envs.sim.episodes import SceneRef, generate_episodes
 from ranger.envs.sim.generator import generate_scene
 from ranger.eval.trajectory import trajectory_error, umeyama
 from ranger.geometry.rgb.depth import PlaneSweepConfig, plane_sweep
+from ranger.geometry.rgb.direct import DirectYawConfig, turn_yaw
 from ranger.geometry.rgb.features import FeatureConfig, OrbExtractor, match_guided
-from ranger.geometry.rgb.planar import MotionModel, PlanarPose
+from ranger.geometry.rgb.planar import MotionModel, PlanarPose, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseSolverConfig, fit_planar_pose
 from ranger.geometry.rgb.pose_graph import PoseGraph, PoseGraphConfig
 from ranger.geometry.rgb.scale import FloorScale, FloorScaleConfig, fit_floor_height
@@ -405,3 +406,41 @@ def test_a_fit_far_from_the_commanded_motion_is_not_believed() -> None:
         tpred, tpred.moved(0.01, 0.0, math.radians(6.0)), tsig, Action.TURN_LEFT, 3.0
     )
     assert not m.plausible(tpred, tpred.moved(0.2, 0.0, 0.0), tsig, Action.TURN_LEFT, 3.0)
+
+
+def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimWorld) -> None:
+    """Regression: facing a bare wall ORB finds almost no features, every turn was lost and
+    took the commanded 30 degrees, and in scene 0 ep 2 the heading was 7 degrees off after
+    the initial scan. A lost turn's yaw now comes from aligning the pictures (direct.py)."""
+    start = PlanarPose(3.53, 6.18, 0.44)  # a wall 0.4-0.7 m away, almost no ORB features
+    turns = [math.radians(d) for d in (34.0, 27.5, 34.0)]  # the commanded turn is 30
+
+    def run(cfg: MonocularSlamConfig) -> tuple[MonocularSlam, float]:
+        slam = MonocularSlam(apartment.renderer.intrinsics, H, cfg)
+        p = start
+        geo = slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, 0), None)
+        for i, t in enumerate(turns):
+            p = p.moved(0.0, 0.0, t)
+            rgb = apartment.renderer.render(p.T_world_cam(H)).rgb
+            geo = slam.track(_frame(rgb, i + 1), Action.TURN_LEFT)
+        yaw = Pose2D.from_T_world_cam(geo.T_world_cam).yaw_rad
+        return slam, math.degrees(abs(wrap(yaw - sum(turns))))
+
+    slam, err = run(MonocularSlamConfig())
+    assert slam.stats.lost_frames == 3  # the premise: too few features to track
+    assert slam.stats.direct_turns == 3
+    assert err < 1.0
+    prior_only, err_prior = run(MonocularSlamConfig(direct=DirectYawConfig(enabled=False)))
+    assert prior_only.stats.direct_turns == 0 and err_prior > 5.0
+
+    # pictures that cannot tell give no turn: blank, or of two different places
+    K = apartment.renderer.intrinsics.scaled(160, 120).K
+    blank = np.full((120, 160), 90.0, np.float32)
+    here = _gray(apartment.renderer.render(start.T_world_cam(H)).rgb, (160, 120))
+    elsewhere = _gray(
+        apartment.renderer.render(_starts(apartment, 1)[0].T_world_cam(H)).rgb, (160, 120)
+    )
+    cfg = DirectYawConfig()
+    sigma = math.radians(5.0)
+    assert turn_yaw(blank, blank, K, start, H, turns[0], sigma, cfg) is None
+    assert turn_yaw(here, elsewhere, K, start, H, turns[0], sigma, cfg) is None

@@ -9,6 +9,7 @@ import numpy as np
 
 from ranger.geometry.base import CONFIDENCE_THRESHOLD
 from ranger.geometry.rgb.depth import PlaneSweepConfig
+from ranger.geometry.rgb.direct import DirectYawConfig
 from ranger.geometry.rgb.features import FeatureConfig
 from ranger.geometry.rgb.planar import MotionModel
 from ranger.geometry.rgb.pose import PoseSolverConfig
@@ -67,6 +68,7 @@ class MonocularSlamConfig:
         motion_gate_sigmas: a tracked pose further than this many prior sigmas from the
             commanded motion (beyond falling short, which a blocked move does) is not
             believed: the frame counts as lost and is relocalised.
+        direct: the yaw of a turn whose tracking failed, from aligning the pictures.
         video_sigma / video_radius_px: frames without a command (a video) are predicted at
             constant velocity with this prior (forward m, left m, yaw rad) and matched
             within this radius (tracking pixels).
@@ -111,3 +113,4 @@ class MonocularSlamConfig:
     floor: FloorScaleConfig = field(default_factory=FloorScaleConfig)
     graph: PoseGraphConfig = field(default_factory=PoseGraphConfig)
     motion: MotionModel = field(default_factory=MotionModel)
+    direct: DirectYawConfig = field(default_factory=DirectYawConfig)

@@ -29,9 +29,10 @@ from ranger.envs.base import Action, Frame
 from ranger.geometry.base import CONFIDENCE_THRESHOLD, GeometryEstimate, PointMap
 from ranger.geometry.rgb.config import MIN_QUALITY, MonocularSlamConfig, confidence
 from ranger.geometry.rgb.dense import DenseDepth
+from ranger.geometry.rgb.direct import turn_yaw
 from ranger.geometry.rgb.features import Features, OrbExtractor, match_global, match_guided
 from ranger.geometry.rgb.keyframes import Keyframe, KeyframeDepth, View, global_descriptor
-from ranger.geometry.rgb.planar import PlanarPose
+from ranger.geometry.rgb.planar import PlanarPose, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseFit, fit_planar_pose
 from ranger.geometry.rgb.pose_graph import PoseGraph
 from ranger.geometry.rgb.scale import FloorScale
@@ -42,7 +43,8 @@ __all__ = ["MonocularSlam", "MonocularSlamConfig", "SlamStats"]
 @dataclass(frozen=True)
 class SlamStats:
     """Counters since reset: frames, keyframes made, frames with tracking lost,
-    relocalisations, loop closures, frames with depth, current metric scale factor."""
+    relocalisations, loop closures, frames with depth, current metric scale factor, and the
+    lost turns whose yaw came from aligning the pictures (direct.py)."""
 
     frames: int
     keyframes: int
@@ -51,6 +53,7 @@ class SlamStats:
     loop_closures: int
     depth_frames: int
     scale: float
+    direct_turns: int = 0
 
 
 def _unchanged(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
@@ -130,6 +133,7 @@ class MonocularSlam:
         self._lost_var = np.zeros(3)  # prior variance accumulated over the lost frames
         self._lost = 0
         self._relocs = 0
+        self._direct_turns = 0
         self._depth_frames = 0
         self._kf_made = 0
         self._steps_since_kf = 0
@@ -150,6 +154,7 @@ class MonocularSlam:
             self._graph.loop_count,
             self._depth_frames,
             self._scale.scale,
+            self._direct_turns,
         )
 
     # -- per frame ------------------------------------------------------------------------
@@ -206,6 +211,10 @@ class MonocularSlam:
                     and _unchanged_but_shifted(self._last_gray, g_depth, cfg.lost_blocked_tolerance)
                 )
                 pose = stay if blocked_lost else pred
+                turn = self._direct_turn(action, prev, pred, sigma, g_depth)
+                if turn is not None:
+                    pose = turn
+                    sigma = np.r_[sigma[:2], cfg.direct.sigma_rad]
             else:
                 pose = fit.pose
         if tracking_ok:
@@ -278,6 +287,38 @@ class MonocularSlam:
         return GeometryEstimate(
             frame.index, T_world_cam, new_kf, point_map, 0.0, tracking_ok, moved
         )
+
+    def _direct_turn(
+        self,
+        action: Action | None,
+        prev: PlanarPose,
+        pred: PlanarPose,
+        sigma: np.ndarray,
+        gray: np.ndarray,
+    ) -> PlanarPose | None:
+        """A lost turn's pose with the yaw that aligns the last picture with this one (a
+        bare wall has too few features to track but still fixes a turn), else None."""
+        cfg = self.config
+        if (
+            not cfg.direct.enabled
+            or action not in (Action.TURN_LEFT, Action.TURN_RIGHT)
+            or self._last_gray is None
+        ):
+            return None
+        found = turn_yaw(
+            self._last_gray,
+            gray,
+            self._K_depth,
+            prev,
+            self._h,
+            prev.delta_to(pred)[2],
+            float(sigma[2]),
+            cfg.direct,
+        )
+        if found is None:
+            return None
+        self._direct_turns += 1
+        return PlanarPose(pred.x_m, pred.y_m, wrap(prev.yaw_rad + found.dyaw_rad), pred.pitch_rad)
 
     def _source_candidates(self) -> list[View]:
         """Views a new frame may be swept against: the recent ones and the last keyframes."""
