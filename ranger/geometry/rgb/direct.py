@@ -1,5 +1,8 @@
 """The yaw of an in-place turn from the pictures alone (direct photometric alignment).
 
+Used on every turn as the prior that the features refine, and as the pose when they cannot
+be tracked.
+
 Facing a bare wall, ORB finds a handful of features or none, tracking is lost and the pose
 used to take the commanded turn: in scene 0 ep 2 the first seven turns of the initial scan
 were all lost and the heading was 7 degrees off before the robot had moved (the maps then
@@ -71,7 +74,6 @@ class _Aligner:
         self.R_world_prev = prev.T_world_cam(camera_height_m)[:3, :3]
         self.h = camera_height_m
         self.ones = np.ones_like(self.cur)
-        self.kernel = np.ones((3, 3), np.uint8)
 
     def cost(self, dyaw_rad: float) -> tuple[float, float]:
         """(error, overlap) with the current picture turned back by dyaw_rad."""
@@ -85,11 +87,13 @@ class _Aligner:
         warped = cv2.warpPerspective(
             self.cur, H, (w, h), flags=cv2.INTER_LINEAR | flags, borderMode=cv2.BORDER_REPLICATE
         )
-        inside = cv2.warpPerspective(
-            self.ones, H, (w, h), flags=cv2.INTER_NEAREST | flags, borderValue=0.0
+        # (the replicated border keeps the interpolation at the picture's edge clean)
+        m = (
+            cv2.warpPerspective(
+                self.ones, H, (w, h), flags=cv2.INTER_NEAREST | flags, borderValue=0.0
+            )
+            > 0.5
         )
-        # the interpolated border mixes in pixels from outside the picture
-        m = cv2.erode(inside, self.kernel) > 0.5
         overlap = float(m.mean())
         if overlap == 0.0:
             return math.inf, 0.0

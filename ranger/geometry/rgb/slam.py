@@ -44,7 +44,7 @@ __all__ = ["MonocularSlam", "MonocularSlamConfig", "SlamStats"]
 class SlamStats:
     """Counters since reset: frames, keyframes made, frames with tracking lost,
     relocalisations, loop closures, frames with depth, current metric scale factor, and the
-    lost turns whose yaw came from aligning the pictures (direct.py)."""
+    turns measured by aligning the pictures (direct.py)."""
 
     frames: int
     keyframes: int
@@ -198,6 +198,9 @@ class MonocularSlam:
             # the only evidence there is; tracking would be lost and the prior walk on)
             pose = stay
         else:
+            # a turn measured from the pictures is the prior that the features refine (or
+            # the pose, when they cannot be tracked)
+            pred, sigma = self._direct_turn(action, prev, pred, sigma, g_depth)
             fit = self._track_active(feats, pred, sigma, prev, action, video)
             if fit is None:
                 fit = self._relocalise(feats, pred, g_depth)
@@ -211,10 +214,6 @@ class MonocularSlam:
                     and _unchanged_but_shifted(self._last_gray, g_depth, cfg.lost_blocked_tolerance)
                 )
                 pose = stay if blocked_lost else pred
-                turn = self._direct_turn(action, prev, pred, sigma, g_depth)
-                if turn is not None:
-                    pose = turn
-                    sigma = np.r_[sigma[:2], cfg.direct.sigma_rad]
             else:
                 pose = fit.pose
         if tracking_ok:
@@ -295,16 +294,19 @@ class MonocularSlam:
         pred: PlanarPose,
         sigma: np.ndarray,
         gray: np.ndarray,
-    ) -> PlanarPose | None:
-        """A lost turn's pose with the yaw that aligns the last picture with this one (a
-        bare wall has too few features to track but still fixes a turn), else None."""
+    ) -> tuple[PlanarPose, np.ndarray]:
+        """A turn's predicted pose and sigmas (forward m, left m, yaw rad) with the yaw that
+        aligns the last picture with this one, or pred and sigma unchanged when that cannot
+        be told. A bare wall has too few features to track but still fixes a turn, and on
+        tracked turns the pictures are closer to the truth than the features' fit (0.22
+        against 0.52 deg rms over 225 turns of scenes 0 and 2)."""
         cfg = self.config
         if (
             not cfg.direct.enabled
             or action not in (Action.TURN_LEFT, Action.TURN_RIGHT)
             or self._last_gray is None
         ):
-            return None
+            return pred, sigma
         found = turn_yaw(
             self._last_gray,
             gray,
@@ -316,9 +318,12 @@ class MonocularSlam:
             cfg.direct,
         )
         if found is None:
-            return None
+            return pred, sigma
         self._direct_turns += 1
-        return PlanarPose(pred.x_m, pred.y_m, wrap(prev.yaw_rad + found.dyaw_rad), pred.pitch_rad)
+        yaw = wrap(prev.yaw_rad + found.dyaw_rad)
+        return PlanarPose(pred.x_m, pred.y_m, yaw, pred.pitch_rad), np.r_[
+            sigma[:2], cfg.direct.sigma_rad
+        ]
 
     def _source_candidates(self) -> list[View]:
         """Views a new frame may be swept against: the recent ones and the last keyframes."""
