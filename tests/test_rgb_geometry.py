@@ -433,6 +433,20 @@ def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimW
     prior_only, err_prior = run(MonocularSlamConfig(direct=DirectYawConfig(enabled=False)))
     assert prior_only.stats.direct_turns == 0 and err_prior > 5.0
 
+    # where features track, the measured turn is the prior they refine
+    textured = next(p for p in _starts(apartment, 6) if _textured(apartment, p))
+    slam = MonocularSlam(apartment.renderer.intrinsics, H)
+    p = textured
+    slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, 0), None)
+    for i, t in enumerate(turns[:2]):
+        p = p.moved(0.0, 0.0, t)
+        geo = slam.track(
+            _frame(apartment.renderer.render(p.T_world_cam(H)).rgb, i + 1), Action.TURN_LEFT
+        )
+        assert geo.tracking_ok
+    yaw = Pose2D.from_T_world_cam(geo.T_world_cam).yaw_rad
+    assert slam.stats.direct_turns == 2 and math.degrees(abs(wrap(yaw - sum(turns[:2])))) < 0.5
+
     # pictures that cannot tell give no turn: blank, or of two different places
     K = apartment.renderer.intrinsics.scaled(160, 120).K
     blank = np.full((120, 160), 90.0, np.float32)
