@@ -92,6 +92,40 @@ def test_relative_pose_from_rendered_pairs(apartment: SimWorld) -> None:
     assert np.median(ratios) > 0.5
 
 
+@pytest.mark.parametrize("baseline_m", [0.25, 0.0])
+def test_pose_jacobian_matches_finite_differences(baseline_m: float) -> None:
+    """The solver's analytic Jacobian (depth, floor-hypothesis, epipolar and at-infinity
+    matches, the prior rows) against central differences of its residuals."""
+    from ranger.geometry.rgb.pose import _Residuals
+
+    rng = np.random.default_rng(5)
+    K = np.array([[190.0, 0, 161.0], [0, 190.0, 118.0], [0, 0, 1]])
+    ref = PlanarPose(1.0, 2.0, 0.4, math.radians(-10.0))
+    cur = ref.moved(baseline_m, 0.03, math.radians(4.0))
+    n = 60
+    ref_uv = rng.uniform([10, 10], [310, 230], (n, 2))
+    depth = rng.uniform(0.8, 5.0, n)
+    depth[::3] = np.nan  # no depth: epipolar (with a baseline) or at infinity
+    floor = np.zeros(n, bool)
+    floor[1::5] = True
+    cur_uv = ref_uv + rng.normal(0, 3.0, (n, 2))
+    m = MatchSet(ref.T_world_cam(H), ref_uv, depth, cur_uv, K, floor & np.isfinite(depth))
+    res = _Residuals(m, H, ref.pitch_rad, cur, np.array([0.05, 0.03, 0.05]), PoseSolverConfig())
+    p = np.r_[cur.vector + np.array([0.01, -0.02, 0.01]), 0.05]
+    _, r0, J = res.linearized(p)
+
+    def stacked(q: np.ndarray) -> np.ndarray:
+        return np.concatenate([res.point_residuals(q).ravel(), res.prior_residuals(q)])
+
+    assert np.allclose(r0, stacked(p))
+    eps = 1e-6
+    num = np.stack(
+        [(stacked(p + eps * e) - stacked(p - eps * e)) / (2 * eps) for e in np.eye(4)], axis=1
+    )
+    # the epipolar rows are forward differences (step 1e-4) in the solver
+    assert np.allclose(J, num, rtol=1e-3, atol=2e-2 if baseline_m else 1e-5)
+
+
 def test_floor_plane_gives_the_metric_scale() -> None:
     rng = np.random.default_rng(0)
     true_s = 1.25  # the map is 1 / 1.25 of the real size

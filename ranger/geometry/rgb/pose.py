@@ -130,24 +130,91 @@ class _Residuals:
         if unk.any():
             x1, x2 = self.x1[unk], self.x2[unk]
             if self.epipolar and np.linalg.norm(t) > 1e-6:
-                tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
-                E = tx @ R
-                Ex1 = x1 @ E.T
-                Etx2 = x2 @ E
-                num = (x2 * Ex1).sum(1)
-                den = np.sqrt(Ex1[:, 0] ** 2 + Ex1[:, 1] ** 2 + Etx2[:, 0] ** 2 + Etx2[:, 1] ** 2)
-                out[unk, 0] = num / np.maximum(den, 1e-12) * self.f / cfg.sigma_epipolar_px
+                out[unk, 0] = self._sampson(R, t, x1, x2)
             else:
                 uv = _project(K, x1 @ R.T)
                 out[unk] = (uv - self.m.cur_uv[unk]) / cfg.sigma_inf_px
         return out
 
+    def linearized(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(point residuals (M, 2), stacked residuals, their Jacobian (2M + 4, 4)) at p.
+
+        Analytic for the matches with a depth and those at infinity; the epipolar rows by
+        forward differences of their own residual only."""
+        rp = self.point_residuals(p)
+        m, cfg = len(self.m), self.cfg
+        J = np.zeros((2 * m + 4, 4))
+        Jp = J[: 2 * m].reshape(m, 2, 4)  # a view: rows (match, u / v)
+        T_wc = PlanarPose(p[0], p[1], p[2], self.pitch).T_world_cam(self.h)
+        R_cw = T_wc[:3, :3].T
+        R_wr, t_wr = self.m.T_world_ref[:3, :3], self.m.T_world_ref[:3, 3]
+        K = self.m.K
+        known = self.known
+        if known.any():
+            scale = np.where(self.floor_hyp, 1.0, np.exp(p[3]))[:, None]
+            Xw_rel = (self.P * scale) @ R_wr.T + t_wr - T_wc[:3, 3]  # world, from the camera
+            X = Xw_rel @ R_cw.T
+            d = np.zeros((len(X), 3, 4))  # dX / dp
+            d[:, :, 0] = -R_cw[:, 0]
+            d[:, :, 1] = -R_cw[:, 1]
+            ez_cross = np.stack([-Xw_rel[:, 1], Xw_rel[:, 0], np.zeros(len(X))], axis=1)
+            d[:, :, 2] = -(ez_cross @ R_cw.T)
+            d[:, :, 3] = np.where(self.floor_hyp[:, None], 0.0, (self.P * scale) @ (R_cw @ R_wr).T)
+            Jp[known] = self._project_jacobian(K, X, d) / self.sigma_known[:, :, None]
+        unk = ~self.known
+        if unk.any():
+            _, t = self._relative(PlanarPose(p[0], p[1], p[2], self.pitch))
+            if self.epipolar and np.linalg.norm(t) > 1e-6:
+                step = 1e-4
+                r0 = rp[unk, 0]
+                for k in range(4):
+                    q = p.copy()
+                    q[k] += step
+                    Jp[unk, 0, k] = (self._epipolar_residuals(q, unk) - r0) / step
+            else:
+                Xw = self.x1[unk] @ R_wr.T  # directions: no translation
+                X = Xw @ R_cw.T
+                d = np.zeros((len(X), 3, 4))
+                ez_cross = np.stack([-Xw[:, 1], Xw[:, 0], np.zeros(len(X))], axis=1)
+                d[:, :, 2] = -(ez_cross @ R_cw.T)
+                Jp[unk] = self._project_jacobian(K, X, d) / cfg.sigma_inf_px
+        c, s_ = np.cos(self.prior.yaw_rad), np.sin(self.prior.yaw_rad)
+        sig = self.prior_sigma
+        J[2 * m :, :] = [
+            [c / sig[0], s_ / sig[0], 0.0, 0.0],
+            [-s_ / sig[1], c / sig[1], 0.0, 0.0],
+            [0.0, 0.0, 1.0 / sig[2], 0.0],
+            [0.0, 0.0, 0.0, 1.0 / cfg.depth_scale_sigma],
+        ]
+        return rp, np.concatenate([rp.ravel(), self.prior_residuals(p)]), J
+
+    @staticmethod
+    def _project_jacobian(K: np.ndarray, X: np.ndarray, dX: np.ndarray) -> np.ndarray:
+        """(M, 2, 4) d(pixel) / dp from camera points X (M, 3) and dX / dp (M, 3, 4), with
+        _project's depth clamp (no pull in depth below it)."""
+        z = np.maximum(X[:, 2], 0.05)
+        dz = np.where(X[:, 2] > 0.05, 1.0, 0.0)[:, None] * dX[:, 2, :]
+        out = np.empty((len(X), 2, 4))
+        out[:, 0, :] = K[0, 0] * (dX[:, 0, :] / z[:, None] - (X[:, 0] / z**2)[:, None] * dz)
+        out[:, 1, :] = K[1, 1] * (dX[:, 1, :] / z[:, None] - (X[:, 1] / z**2)[:, None] * dz)
+        return out
+
+    def _epipolar_residuals(self, p: np.ndarray, unk: np.ndarray) -> np.ndarray:
+        R, t = self._relative(PlanarPose(p[0], p[1], p[2], self.pitch))
+        return self._sampson(R, t, self.x1[unk], self.x2[unk])
+
+    def _sampson(self, R: np.ndarray, t: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+        tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+        E = tx @ R
+        Ex1 = x1 @ E.T
+        Etx2 = x2 @ E
+        num = (x2 * Ex1).sum(1)
+        den = np.sqrt(Ex1[:, 0] ** 2 + Ex1[:, 1] ** 2 + Etx2[:, 0] ** 2 + Etx2[:, 1] ** 2)
+        return num / np.maximum(den, 1e-12) * self.f / self.cfg.sigma_epipolar_px
+
     def prior_residuals(self, p: np.ndarray) -> np.ndarray:
         d = self.prior.delta_to(PlanarPose(p[0], p[1], p[2], self.pitch))
         return np.r_[np.asarray(d) / self.prior_sigma, p[3] / self.cfg.depth_scale_sigma]
-
-    def stacked(self, p: np.ndarray) -> np.ndarray:
-        return np.concatenate([self.point_residuals(p).ravel(), self.prior_residuals(p)])
 
 
 def _weights(n2: np.ndarray, hard: np.ndarray, c: float, c_hard: float) -> np.ndarray:
@@ -182,19 +249,12 @@ def fit_planar_pose(
     c = config.cauchy
     hard = matches.on_floor
     best: PoseFit | None = None
-    step = 1e-4  # numerical Jacobian (meters, radians, log scale)
     for start in starts:
         p = np.r_[start.vector.astype(np.float64), 0.0]
         for _ in range(config.iterations):
-            rp = res.point_residuals(p)
+            rp, r0, J = res.linearized(p)
             w_pt = _weights((rp**2).sum(1), hard, c, config.tukey)
             w = np.concatenate([np.repeat(w_pt, 2), np.ones(4)])
-            r0 = np.concatenate([rp.ravel(), res.prior_residuals(p)])
-            J = np.empty((len(r0), 4))
-            for k in range(4):
-                q = p.copy()
-                q[k] += step
-                J[:, k] = (res.stacked(q) - r0) / step
             A = J.T @ (J * w[:, None]) + 1e-6 * np.eye(4)
             delta = -np.linalg.solve(A, J.T @ (w * r0))
             # a Gauss-Newton step larger than the prior's reach is a bad linearisation
