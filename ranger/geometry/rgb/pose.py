@@ -163,7 +163,7 @@ class _Residuals:
             Jp[known] = self._project_jacobian(K, X, d) / self.sigma_known[:, :, None]
         unk = ~self.known
         if unk.any():
-            _, t = self._relative(PlanarPose(p[0], p[1], p[2], self.pitch))
+            t = R_cw @ (t_wr - T_wc[:3, 3])  # the reference camera seen from this one
             if self.epipolar and np.linalg.norm(t) > 1e-6:
                 step = 1e-4
                 r0 = rp[unk, 0]
