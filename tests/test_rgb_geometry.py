@@ -490,5 +490,5 @@ def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimW
     )
     cfg = DirectYawConfig()
     sigma = math.radians(5.0)
-    assert turn_yaw(blank, blank, K, start, H, turns[0], sigma, cfg) is None
-    assert turn_yaw(here, elsewhere, K, start, H, turns[0], sigma, cfg) is None
+    assert turn_yaw(blank, blank, K, start.pitch_rad, turns[0], sigma, cfg) is None
+    assert turn_yaw(here, elsewhere, K, start.pitch_rad, turns[0], sigma, cfg) is None

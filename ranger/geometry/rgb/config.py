@@ -68,7 +68,8 @@ class MonocularSlamConfig:
         motion_gate_sigmas: a tracked pose further than this many prior sigmas from the
             commanded motion (beyond falling short, which a blocked move does) is not
             believed: the frame counts as lost and is relocalised.
-        direct: the yaw of a turn whose tracking failed, from aligning the pictures.
+        direct: the yaw of every turn from aligning its pictures (the prior the features
+            refine, and the pose when they cannot be tracked).
         video_sigma / video_radius_px: frames without a command (a video) are predicted at
             constant velocity with this prior (forward m, left m, yaw rad) and matched
             within this radius (tracking pixels).

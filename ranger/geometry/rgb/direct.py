@@ -20,12 +20,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ranger.geometry.rgb.planar import PlanarPose, wrap
+from ranger.camera import T_world_cam_from_agent
 
 
 @dataclass(frozen=True)
 class DirectYawConfig:
-    """enabled: align the pictures of turns whose tracking failed; search_sigmas: search the
+    """enabled: measure every turn by aligning its pictures; search_sigmas: search the
     commanded turn +- this many of its sigmas; coarse_step_rad / fine_step_rad: the two
     search steps (the coarse one on pictures half the size); min_texture: grey-level spread
     (std) below which a picture cannot tell (a blank frame); min_overlap: share of the last
@@ -59,28 +59,20 @@ class _Aligner:
     """Alignment error of one picture pair as a function of the turn, at one resolution."""
 
     def __init__(
-        self,
-        prev_gray: np.ndarray,
-        cur_gray: np.ndarray,
-        K: np.ndarray,
-        prev: PlanarPose,
-        camera_height_m: float,
+        self, prev_gray: np.ndarray, cur_gray: np.ndarray, K: np.ndarray, pitch_rad: float
     ) -> None:
         self.prev = prev_gray.astype(np.float32)
         self.cur = cur_gray.astype(np.float32)
         self.K = K
         self.Kinv = np.linalg.inv(K)
-        self.pose = prev
-        self.R_world_prev = prev.T_world_cam(camera_height_m)[:3, :3]
-        self.h = camera_height_m
+        self.pitch = pitch_rad
+        # a turn about the vertical is the same rotation whatever the heading it starts from
+        self.R_world_prev = T_world_cam_from_agent(0.0, 0.0, 0.0, pitch_rad, 0.0)[:3, :3]
         self.ones = np.ones_like(self.cur)
 
     def cost(self, dyaw_rad: float) -> tuple[float, float]:
         """(error, overlap) with the current picture turned back by dyaw_rad."""
-        p = self.pose
-        R_world_cur = PlanarPose(p.x_m, p.y_m, wrap(p.yaw_rad + dyaw_rad), p.pitch_rad).T_world_cam(
-            self.h
-        )[:3, :3]
+        R_world_cur = T_world_cam_from_agent(0.0, 0.0, dyaw_rad, self.pitch, 0.0)[:3, :3]
         H = self.K @ (R_world_cur.T @ self.R_world_prev) @ self.Kinv  # prev pixel -> cur pixel
         h, w = self.prev.shape
         flags = cv2.WARP_INVERSE_MAP
@@ -107,14 +99,13 @@ def turn_yaw(
     prev_gray: np.ndarray,
     cur_gray: np.ndarray,
     K: np.ndarray,
-    prev: PlanarPose,
-    camera_height_m: float,
+    pitch_rad: float,
     prior_dyaw_rad: float,
     prior_sigma_rad: float,
     config: DirectYawConfig,
 ) -> DirectYaw | None:
-    """The turn between two grey pictures (K their intrinsics; prev the pose of the first,
-    whose pitch both share), searched around the prior; None when the pictures cannot tell
+    """The turn between two grey pictures (K their intrinsics, pitch_rad the camera pitch
+    both share), searched around the prior; None when the pictures cannot tell
     (too little texture, too little overlap, no clear minimum, or no match)."""
     if prev_gray.std() < config.min_texture or cur_gray.std() < config.min_texture:
         return None
@@ -127,8 +118,7 @@ def turn_yaw(
         cv2.resize(prev_gray, small, interpolation=cv2.INTER_AREA),
         cv2.resize(cur_gray, small, interpolation=cv2.INTER_AREA),
         S @ K,
-        prev,
-        camera_height_m,
+        pitch_rad,
     )
     n = max(1, math.ceil(half / config.coarse_step_rad))
     grid = prior_dyaw_rad + config.coarse_step_rad * np.arange(-n, n + 1)
@@ -138,7 +128,7 @@ def turn_yaw(
         return None
     if k in (0, len(grid) - 1):
         return None  # the minimum is at the search's edge: beyond what the prior allows
-    fine = _Aligner(prev_gray, cur_gray, K, prev, camera_height_m)
+    fine = _Aligner(prev_gray, cur_gray, K, pitch_rad)
     m = max(1, math.ceil(config.coarse_step_rad / config.fine_step_rad))
     fgrid = grid[k] + config.fine_step_rad * np.arange(-m, m + 1)
     fine_out = [fine.cost(float(y)) for y in fgrid]
