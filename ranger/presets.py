@@ -105,7 +105,9 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
     a bit closer; detections with too little trusted depth (turning in place gives none) are
     placed by where they touch the floor. floor_scan: the floor seen in each image column
     also maps free space and obstacles' feet (needs a floor segmenter, which the simulator's
-    semantic sensor has and the model presets do not yet)."""
+    semantic sensor has and the model presets do not yet); depth then maps obstacles only
+    up to 3 m, and not on floor that the scans saw free far more often than depth put
+    points there (GridConfig.floor_veto)."""
     return replace(
         nav,
         grid=replace(
@@ -113,8 +115,11 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
             obstacle_band_m=(0.12, 1.5),
             floor_tolerance_m=0.08,
             min_hits=3,
-            max_range_m=4.0,
+            # with the floor scan mapping free floor and walls' feet out to 4 m, depth is
+            # needed only near by, where its error is smaller
+            max_range_m=3.0 if floor_scan else 4.0,
             stood_margin_m=0.06 if floor_scan else None,
+            floor_veto=0.5 if floor_scan else None,
         ),
         settings=replace(
             nav.settings,

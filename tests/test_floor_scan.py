@@ -14,6 +14,7 @@ from ranger.envs.sim.agent import AgentState
 from ranger.envs.sim.config import CameraConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.scene import Scene
+from ranger.geometry.base import GeometryEstimate, PointMap
 from ranger.geometry.privileged import PrivilegedGeometry
 from ranger.mapping.floor_scan import FloorScan, FloorScanConfig, floor_scan
 from ranger.mapping.grids import GridConfig, OccupancyGrids
@@ -123,6 +124,33 @@ def test_frames_that_saw_floor_outvote_a_boundary_error() -> None:
     assert not g.obstacle[g.to_cell(1.5, 0.0)]
     r, c = g.to_cell(2.5, 0.0)
     assert g.obstacle[r - 2 : r + 3, c - 2 : c + 3].any()
+
+
+def _depth_points(world_xyz: np.ndarray) -> GeometryEstimate:
+    """A frame of the level camera at the origin whose trusted points are these world points."""
+    T = level_pose()
+    pc = (world_xyz - T[:3, 3]) @ T[:3, :3]  # world -> camera: R^T (p - t)
+    pm = PointMap(pc[None].astype(np.float32), np.full((1, len(pc)), 3.0, np.float32), 1)
+    return GeometryEstimate(0, T, False, pm, 0.0)
+
+
+@pytest.mark.parametrize("veto", [None, 0.5])
+def test_floor_scans_veto_stray_depth_points_on_open_floor(veto: float | None) -> None:
+    g = OccupancyGrids(GridConfig(min_hits=3, floor_veto=veto), (0.0, 0.0))
+    scan = floor_scan(wall_mask(2.5), INTR, level_pose(), 0.0, FloorScanConfig())
+    for _ in range(10):
+        g.integrate_floor_scan(scan)
+    stray = np.array([[1.5, 0.0, 0.3]])  # a wall's depth underestimated: 3 points in 3 frames
+    for _ in range(3):
+        g.integrate(_depth_points(stray))
+    # a table top the scans see the floor under: many points in one frame
+    top = np.stack([np.full(12, 1.0), np.full(12, 0.5), np.linspace(0.7, 0.74, 12)], 1)
+    g.integrate(_depth_points(top))
+    assert g.floor_passes[g.to_cell(1.5, 0.0)] == 10 and g.floor_passes[g.to_cell(1.0, 0.5)] == 10
+    assert g.obstacle[g.to_cell(1.5, 0.0)] == (veto is None)
+    assert g.obstacle[g.to_cell(1.0, 0.5)]
+    r, c = g.to_cell(2.5, 0.0)
+    assert g.obstacle[r - 2 : r + 3, c - 2 : c + 3].any()  # the wall's foot
 
 
 def test_where_the_robot_stands_is_no_obstacle() -> None:

@@ -30,7 +30,13 @@ class GridConfig:
     must end in a cell, and at least half as many as passed through it, to make it an
     obstacle; stood_margin_m: no cell within the body radius less this margin of where the
     robot has stood is an obstacle (the margin allows for the pose error), None to keep
-    them."""
+    them; floor_veto: depth points make a cell an obstacle only where they number at least
+    this many per floor scan that passed through it (None: floor scans never veto).
+    Monocular depth puts stray points on open floor (a wall's depth underestimated, a floor
+    patch matched wrong): over one episode (scene 4 ep 0, true pose) those cells had a
+    median 5 points against 42 scans that saw floor there, the real obstacles' 9 points
+    against 4 scans; 0.5 dropped 96% of the stray cells and 29% of the real ones, which
+    the floor scan's feet and the bumps still map."""
 
     resolution_m: float = 0.05
     size_m: float = 40.0
@@ -41,6 +47,7 @@ class GridConfig:
     frontier_min_cells: int = 6
     floor_min_hits: int = 2
     stood_margin_m: float | None = None
+    floor_veto: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,7 +167,10 @@ class OccupancyGrids:
         floor scans ended often enough (see floor_obstacle), or hit min_hits times in a prior
         map and not seen free by the robot."""
         k = self.config.min_hits
-        own = (self.obstacle_hits >= k) | self.blocked | self.floor_obstacle
+        depth = self.obstacle_hits >= k
+        if self.config.floor_veto is not None:
+            depth &= self.obstacle_hits >= self.config.floor_veto * self.floor_passes
+        own = depth | self.blocked | self.floor_obstacle
         if self.config.stood_margin_m is not None:
             own &= ~self.stood
         if not self.has_prior:
