@@ -169,7 +169,11 @@ class OccupancyGrids:
         k = self.config.min_hits
         depth = self.obstacle_hits >= k
         if self.config.floor_veto is not None:
-            depth &= self.obstacle_hits >= self.config.floor_veto * self.floor_passes
+            # only the few cells with enough points need the vote (read several times a step)
+            i = np.flatnonzero(depth)
+            depth.flat[i] = (
+                self.obstacle_hits.flat[i] >= self.config.floor_veto * self.floor_passes.flat[i]
+            )
         own = depth | self.blocked | self.floor_obstacle
         if self.config.stood_margin_m is not None:
             own &= ~self.stood
