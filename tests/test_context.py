@@ -326,6 +326,23 @@ def test_merged_grids_and_objects_land_where_the_transform_puts_them() -> None:
     assert len(live) == 1 and live.get(ids[0]).n_detections == 6  # type: ignore[union-attr]
 
 
+def test_absorbed_grids_keep_the_video_maps_floor_veto() -> None:
+    """Regression: stray depth points that the video's own floor scans outvoted came back
+    as prior obstacles in the robot's map."""
+    src = OccupancyGrids(GridConfig(size_m=10.0, floor_veto=0.5), (0.0, 0.0))
+    stray, table = src.to_cell(1.0, 0.0), src.to_cell(-1.0, 0.0)
+    src.obstacle_hits[stray], src.floor_passes[stray] = 3, 10  # open floor seen ten times
+    src.obstacle_hits[table], src.floor_passes[table] = 12, 10
+    src.explored[:] = True
+    src.version += 1
+    assert not src.obstacle[stray] and src.obstacle[table]
+    dst = OccupancyGrids(GridConfig(size_m=10.0), (0.0, 0.0))
+    absorb_grids(dst, src, np.eye(4))
+    assert dst.prior_hits[table] == 12 and dst.obstacle[table]
+    assert dst.prior_hits[stray] == 0 and not dst.obstacle[stray]
+    assert src.obstacle_hits[stray] == 3  # the source is unchanged
+
+
 # -- attaching and using the prior -----------------------------------------------------------
 def test_a_video_with_the_target_gives_a_direct_path(
     world: SimWorld,

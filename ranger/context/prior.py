@@ -68,9 +68,9 @@ def _warp(layer: np.ndarray, M: np.ndarray, shape: tuple[int, int]) -> np.ndarra
 
 
 def absorb_grids(dst: OccupancyGrids, src: OccupancyGrids, T_dst_src: np.ndarray) -> None:
-    """Add src's obstacle hits (and its floor-scan obstacles) to dst's prior_hits
-    (obstacles until the robot sees the floor there itself), its blocked cells to dst's,
-    and what src observed to dst's prior_seen (frontiers look past it first; the robot's
+    """Add src's obstacle hits that its floor veto kept (and its floor-scan obstacles) to
+    dst's prior_hits (obstacles until the robot sees the floor there itself), its blocked
+    cells to dst's, and what src observed to dst's prior_seen (frontiers look past it first; the robot's
     own explored map stays its own); src is unchanged."""
     if dst.config.resolution_m != src.config.resolution_m:
         raise ValueError("grids of different resolutions cannot be merged")
@@ -88,7 +88,9 @@ def absorb_grids(dst: OccupancyGrids, src: OccupancyGrids, T_dst_src: np.ndarray
     # the video's floor-scan obstacles (walls that monocular depth missed) count as the
     # hits that make an obstacle; the robot's own view of the floor overrides them alike
     floor = np.where(src.floor_obstacle, dst.config.min_hits, 0)
-    hits = _warp(src.obstacle_hits + src.prior_hits + floor, M, shape)
+    # only the depth hits that src's own floor scans did not outvote: stray points on
+    # open floor would otherwise come back as prior obstacles
+    hits = _warp(src.voted_hits() + src.prior_hits + floor, M, shape)
     dst.prior_hits += np.rint(hits).astype(np.int32)
     dst.blocked |= _warp(src.blocked, M, shape) > 0.5
     seen = _warp(src.explored | src.known_free | src.prior_seen, M, shape) > 0.5

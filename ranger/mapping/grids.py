@@ -186,6 +186,16 @@ class OccupancyGrids:
             self._seen_free = (self.version, inner.astype(bool))
         return own | ((self.prior_hits >= k) & ~self._seen_free[1])
 
+    def voted_hits(self) -> np.ndarray:
+        """obstacle_hits with the cells that the floor scans outvote (see floor_veto) set
+        to 0: the depth evidence that this map itself counts (a copy)."""
+        hits = self.obstacle_hits.copy()
+        if self.config.floor_veto is not None:
+            i = np.flatnonzero(hits)
+            out = hits.flat[i] < self.config.floor_veto * self.floor_passes.flat[i]
+            hits.flat[i[out]] = 0
+        return hits
+
     @property
     def floor_obstacle(self) -> np.ndarray:
         """Cells where floor scans ended at least floor_min_hits times and at least half as
