@@ -595,12 +595,41 @@ def bench_geometry(
         Path | None,
         typer.Option("--json", help="Write the report (with per-episode records) here."),
     ] = None,
+    videos: Annotated[
+        Path | None,
+        typer.Option(
+            help="Instead of driven episodes, track each scene's tour video (the contextual eval's; rendered into this folder when missing) with no commanded motion, as a preview does."
+        ),
+    ] = None,
 ) -> None:
     """RGB-only tracking against dead reckoning on trajectories driven by the privileged
     navigator (actuation noise on): ATE after a similarity alignment, scale error, depth
-    abs-rel error, tracking losses, relocalisations and loop closures."""
+    abs-rel error, tracking losses, relocalisations and loop closures. With --videos: the
+    SLAM on tour videos against their recorded poses (ATE, scale and heading errors)."""
     from tqdm import tqdm
 
+    if videos is not None:
+        from ranger.eval.video_geometry import (
+            VideoBenchConfig,
+            format_video_geometry_table,
+            run_video_geometry_bench,
+        )
+
+        vbar = tqdm(total=scenes, desc="tour videos", unit="video", file=sys.stderr)
+        try:
+            vreport = run_video_geometry_bench(
+                VideoBenchConfig(videos, scenes, seed, width, height),
+                lambda done, total: vbar.update(1),
+            )
+        except ValueError as err:
+            raise _fail(str(err)) from None
+        finally:
+            vbar.close()
+        typer.echo(format_video_geometry_table(vreport))
+        typer.echo("ground truth: the tours' recorded poses; the SLAM only sees the video's frames")
+        if json_out is not None:
+            _write_json(json_out, vreport)
+        return
     from ranger.eval.geometry_bench import (
         GeometryBenchConfig,
         format_geometry_table,

@@ -17,7 +17,14 @@ from ranger.envs.sim.config import CameraConfig, SceneConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.episodes import SceneRef, generate_episodes
 from ranger.envs.sim.generator import generate_scene
+from ranger.envs.sim.video import TourConfig
 from ranger.eval.trajectory import trajectory_error, umeyama
+from ranger.eval.video_geometry import (
+    VideoBenchConfig,
+    format_video_geometry_table,
+    heading_errors_rad,
+    run_video_geometry_bench,
+)
 from ranger.geometry.rgb.depth import PlaneSweepConfig, plane_sweep
 from ranger.geometry.rgb.direct import DirectYawConfig, turn_yaw
 from ranger.geometry.rgb.features import FeatureConfig, OrbExtractor, match_guided
@@ -492,3 +499,30 @@ def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimW
     sigma = math.radians(5.0)
     assert turn_yaw(blank, blank, K, start.pitch_rad, turns[0], sigma, cfg) is None
     assert turn_yaw(here, elsewhere, K, start.pitch_rad, turns[0], sigma, cfg) is None
+
+
+def test_heading_errors_are_taken_about_the_mean_offset() -> None:
+    rng = np.random.default_rng(3)
+    ref_yaw = rng.uniform(-math.pi, math.pi, 40)
+    est_yaw = np.array([wrap(y + math.radians(170.0)) for y in ref_yaw])  # another frame
+    assert np.abs(heading_errors_rad(est_yaw, ref_yaw)).max() < 1e-9
+    est_yaw[7] = wrap(est_yaw[7] + math.radians(20.0))
+    err = np.degrees(heading_errors_rad(est_yaw, ref_yaw))
+    rest = np.delete(err, 7)
+    assert abs(err[7] - rest[0] - 20.0) < 1e-6 and np.allclose(rest, rest[0])
+    assert abs(rest[0]) < 1.0
+
+
+def test_the_tour_video_bench_scores_the_slam_against_the_recorded_poses(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    tour = TourConfig(
+        pitch_deg=0.0, pitch_bob_deg=0.5, look_around=False, min_duration_s=6.0, max_duration_s=8.0
+    )
+    cfg = VideoBenchConfig(tmp_path, scenes=1, seed=2, width=320, height=240, tour=tour)
+    report = run_video_geometry_bench(cfg)
+    (r,) = report["records"]  # type: ignore[misc]
+    assert (tmp_path / r["video"]).is_file()  # rendered into the folder, for the next run
+    assert 20 <= r["frames_used"] <= r["frames_read"] <= 81
+    assert r["path_length_m"] > 1.0
+    # the poses compared are the frames' own: tracking this short tour is close
+    assert r["ate_rigid_rmse_m"] < 0.5 and r["heading_rmse_deg"] < 5.0
+    assert "mean" in format_video_geometry_table(report)

@@ -13,7 +13,10 @@ import pytest
 from typer.testing import CliRunner
 
 from ranger.cli import app
+from ranger.envs.sim.config import CameraConfig, SimConfig
+from ranger.envs.sim.env import SimWorld
 from ranger.envs.sim.video import TourConfig, plan_tour, write_tour_video
+from ranger.eval.context import scene_tour_video
 
 
 def test_tour_visits_rooms_smoothly(small_world) -> None:  # type: ignore[no-untyped-def]
@@ -176,3 +179,19 @@ def test_eval_of_a_model_preset_offline_without_weights(tmp_path: Path, monkeypa
     )
     assert res.exit_code == 2
     assert "offline mode is on" in res.output and "ranger models fetch --preset paper" in res.output
+
+
+def test_cached_tour_videos_are_kept_apart_by_picture_size(small_scene, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Regression: a tour video rendered at one size was reused at another (the name held
+    only the scene and the frame count), and the SLAM then refused its frames."""
+    tour = TourConfig(look_around=False, min_duration_s=1.0, max_duration_s=1.0)
+    sizes = []
+    for w, h in ((80, 60), (160, 120)):
+        world = SimWorld(small_scene, SimConfig(camera=CameraConfig(w, h)))
+        path, poses = scene_tour_video(world, tour, tmp_path)
+        cap = cv2.VideoCapture(str(path))
+        ok, bgr = cap.read()
+        cap.release()
+        assert ok and bgr.shape[:2] == (h, w) and poses
+        sizes.append(path.name)
+    assert sizes[0] != sizes[1] and len(list(tmp_path.glob("*.mp4"))) == 2

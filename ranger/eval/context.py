@@ -67,10 +67,19 @@ def tour_video(
     world: SimWorld, scene_seed: int, cfg: ContextEvalConfig
 ) -> tuple[Path, list[TourPose]]:
     """The scene's tour (planned from the scene seed) and its MP4, rendered if not cached."""
-    poses = plan_tour(world, replace(cfg.tour, seed=scene_seed))
-    path = cfg.video_dir / f"tour_{world.scene.name}_{len(poses)}.mp4"
+    return scene_tour_video(world, replace(cfg.tour, seed=scene_seed), cfg.video_dir)
+
+
+def scene_tour_video(
+    world: SimWorld, tour: TourConfig, video_dir: Path
+) -> tuple[Path, list[TourPose]]:
+    """The tour planned with tour (its seed included) and its MP4 in video_dir, rendered if
+    not there yet (the name holds the scene, the frame count and the picture size)."""
+    poses = plan_tour(world, tour)
+    intr = world.renderer.intrinsics
+    path = video_dir / f"tour_{world.scene.name}_{len(poses)}_{intr.width}x{intr.height}.mp4"
     if not path.exists() or not poses_path(path).exists():
-        write_tour_video(world, poses, path, cfg.tour.fps)
+        write_tour_video(world, poses, path, tour.fps)
     return path, poses
 
 
