@@ -882,6 +882,15 @@ class Navigator:
                     relaxed = False
                     reach = self.local.reach_field(g, pose, include=include)
                     continue
+                if goal_emb is not None and self.grids.drop_prior_obstacles():
+                    # the videos' obstacles closed every way on: a video attached a little
+                    # off (its own drift) or out of date (furniture moved), so the robot's
+                    # own map decides from here
+                    g = self._planning_grids()
+                    self._scan_turns = _LOOK_ROUND_TURNS  # looked round already
+                    relaxed = False
+                    reach = self.local.reach_field(g, pose)
+                    continue
                 if goal_emb is not None and self._stuck < len(s.stuck_min_hits):
                     self._stuck += 1
                     g = self._planning_grids()

@@ -374,6 +374,44 @@ def test_a_video_with_the_target_gives_a_direct_path(
     )
 
 
+def test_a_prior_that_leaves_nothing_reachable_is_dropped_not_obeyed(
+    world: SimWorld, text: MiniLMTextEncoder, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Regression: a video attached a little off put its walls across the robot's way where
+    the robot could not see the floor to clear them, and find() gave up (not_found at step
+    79 of a contextual episode whose plain run found the toilet). When nothing is reachable
+    any more, the prior's obstacles are dropped before giving up, and the robot's own map
+    decides; what the video saw stays."""
+    rows, cols = np.nonzero(world.navgrid.navigable)
+    x, y = world.navgrid.to_world(rows[len(rows) // 2], cols[len(cols) // 2])
+    nav = _navigator(world, text, AgentState(float(x), float(y), 0.3))
+    nav.look()
+    g = nav.grids
+    assert g is not None
+    here = nav.trajectory[-1]
+    r0, c0 = g.to_cell(here.x_m, here.y_m)
+    g.prior_hits[r0 + 10 : r0 + 14, c0 - 20 : c0 + 20] = 10
+    g.prior_seen[r0 - 30 : r0 + 30, c0 - 30 : c0 + 30] = True
+    g.has_prior = True
+    g.version += 1
+    seen = g.prior_seen.copy()
+    dropped_at: list[int] = []
+    select = nav.planner.select
+
+    def nothing_left(ctx):  # type: ignore[no-untyped-def]
+        # the planner's answer once every way is closed (what the walls in the video did)
+        if not g.prior_hits.any() and not dropped_at:
+            dropped_at.append(nav.steps)
+        return None if g.prior_hits.any() or nav.steps < 5 else select(ctx)
+
+    monkeypatch.setattr(nav.planner, "select", nothing_left)
+    res = nav.find("bed", 30)
+    assert not g.prior_hits.any() and (g.prior_seen == seen).all()
+    # dropped only after the look round that comes before giving up, and then it went on
+    assert dropped_at and dropped_at[0] >= 5
+    assert res.reason != StopReason.NOT_FOUND or res.steps > dropped_at[0]
+
+
 def test_a_video_of_another_place_does_not_attach_or_change_the_map(
     text: MiniLMTextEncoder, prior: PriorMap
 ) -> None:

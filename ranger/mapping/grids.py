@@ -186,6 +186,15 @@ class OccupancyGrids:
             self._seen_free = (self.version, inner.astype(bool))
         return own | ((self.prior_hits >= k) & ~self._seen_free[1])
 
+    def drop_prior_obstacles(self) -> bool:
+        """Forget the prior maps' obstacle hits (what they saw stays, for the frontiers);
+        False when there were none."""
+        if not self.prior_hits.any():
+            return False
+        self.prior_hits[:] = 0
+        self.version += 1
+        return True
+
     def voted_hits(self) -> np.ndarray:
         """obstacle_hits with the cells that the floor scans outvote (see floor_veto) set
         to 0: the depth evidence that this map itself counts (a copy)."""
