@@ -501,33 +501,6 @@ def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimW
     assert turn_yaw(here, elsewhere, K, start.pitch_rad, turns[0], sigma, cfg) is None
 
 
-def test_a_lost_video_frame_takes_its_turn_from_the_pictures(apartment: SimWorld) -> None:
-    """Regression: a video frame that could not be tracked coasted on the last velocity, and
-    in a look-around facing a bare wall a spin carried on after it had turned back (24
-    degrees of heading in three frames of one tour). Every video frame's turn in place is
-    now measured by aligning the pictures: the features' prior, and the pose when they
-    fail."""
-    start = PlanarPose(3.53, 6.18, 0.44)  # a wall 0.4-0.7 m away, almost no ORB features
-    turns = [math.radians(d) for d in (6.0, 6.0, 6.0, -6.0, -6.0)]
-
-    def run(cfg: MonocularSlamConfig) -> tuple[MonocularSlam, float]:
-        slam = MonocularSlam(apartment.renderer.intrinsics, H, cfg)
-        p = start
-        geo = slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, 0), None)
-        for i, t in enumerate(turns):
-            p = p.moved(0.0, 0.0, t)
-            geo = slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, i + 1), None)
-        est = Pose2D.from_T_world_cam(geo.T_world_cam)
-        assert math.hypot(est.x_m, est.y_m) < 0.05  # turned in place
-        return slam, math.degrees(abs(wrap(est.yaw_rad - sum(turns))))
-
-    slam, err = run(MonocularSlamConfig())
-    assert slam.stats.lost_frames == len(turns)  # the premise: too few features to track
-    assert slam.stats.direct_turns == len(turns) and err < 1.0
-    coasting, err_coast = run(MonocularSlamConfig(direct=DirectYawConfig(enabled=False)))
-    assert coasting.stats.direct_turns == 0 and err_coast > 5.0
-
-
 def test_heading_errors_are_taken_about_the_mean_offset() -> None:
     rng = np.random.default_rng(3)
     ref_yaw = rng.uniform(-math.pi, math.pi, 40)

@@ -183,7 +183,6 @@ class MonocularSlam:
             pred, sigma = cfg.motion.predict(prev, None if first else action)
         tracking_ok = True
         blocked_lost = False
-        turned: PlanarPose | None = None  # a video frame's turn in place, from the pictures
         stay = PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad)  # a blocked move
         fit: PoseFit | None = None
         static = (
@@ -202,10 +201,6 @@ class MonocularSlam:
             # a turn measured from the pictures is the prior that the features refine (or
             # the pose, when they cannot be tracked)
             pred, sigma = self._direct_turn(action, prev, pred, sigma, g_depth)
-            turned = self._video_turn(prev, pred, g_depth) if video else None
-            if turned is not None:
-                pred = PlanarPose(pred.x_m, pred.y_m, turned.yaw_rad, pred.pitch_rad)
-                sigma = np.r_[sigma[:2], cfg.video_turn_sigma_rad]
             fit = self._track_active(feats, pred, sigma, prev, action, video)
             if fit is None:
                 fit = self._relocalise(feats, pred, g_depth)
@@ -218,7 +213,7 @@ class MonocularSlam:
                     and self._last_gray is not None
                     and _unchanged_but_shifted(self._last_gray, g_depth, cfg.lost_blocked_tolerance)
                 )
-                pose = stay if blocked_lost else turned if turned is not None else pred
+                pose = stay if blocked_lost else pred
             else:
                 pose = fit.pose
         if tracking_ok:
@@ -236,9 +231,8 @@ class MonocularSlam:
             self._lost_var = self._lost_var + sigma**2 + np.array([blocked**2, 0.0, 0.0])
             self._lost += 1
         self._pose = pose
-        if tracking_ok or turned is not None:
-            # (lost: coast on the last good velocity, unless the pictures showed a turn)
-            self._velocity = prev.delta_to(pose)
+        if tracking_ok:
+            self._velocity = prev.delta_to(pose)  # (lost: coast on the last good velocity)
         self._last_gray = g_depth
         view = View(frame.index, pose, g_depth, feats)
         T_world_cam = pose.T_world_cam(self._h)
@@ -329,33 +323,6 @@ class MonocularSlam:
         return PlanarPose(pred.x_m, pred.y_m, yaw, pred.pitch_rad), np.r_[
             sigma[:2], cfg.direct.sigma_rad
         ]
-
-    def _video_turn(
-        self, prev: PlanarPose, pred: PlanarPose, gray: np.ndarray
-    ) -> PlanarPose | None:
-        """A video frame (no command): the pose turned in place by the yaw that aligns the
-        last picture with this one (searched around pred's), or None when the pictures do
-        not show a turn in place (walking, too little texture). It is the yaw prior that
-        the features refine, and the pose when they cannot be tracked: at the starts and
-        stops of a look-around the constant velocity is off by a whole turn rate, and the
-        features then settled 3-7 degrees off (or were lost, and the spin coasted on after
-        it had turned back: 24 degrees of heading in three frames of one tour)."""
-        cfg = self.config
-        if not cfg.direct.enabled or self._last_gray is None:
-            return None
-        found = turn_yaw(
-            self._last_gray,
-            gray,
-            self._K_depth,
-            prev.pitch_rad,
-            prev.delta_to(pred)[2],
-            cfg.video_sigma[2],
-            cfg.direct,
-        )
-        if found is None:
-            return None
-        self._direct_turns += 1
-        return PlanarPose(prev.x_m, prev.y_m, wrap(prev.yaw_rad + found.dyaw_rad), pred.pitch_rad)
 
     def _source_candidates(self) -> list[View]:
         """Views a new frame may be swept against: the recent ones and the last keyframes."""
