@@ -171,9 +171,7 @@ class OccupancyGrids:
         if self.config.floor_veto is not None:
             # only the few cells with enough points need the vote (read several times a step)
             i = np.flatnonzero(depth)
-            depth.flat[i] = (
-                self.obstacle_hits.flat[i] >= self.config.floor_veto * self.floor_passes.flat[i]
-            )
+            depth.flat[i] = ~self._outvoted(i, self.config.floor_veto)
         own = depth | self.blocked | self.floor_obstacle
         if self.config.stood_margin_m is not None:
             own &= ~self.stood
@@ -201,9 +199,13 @@ class OccupancyGrids:
         hits = self.obstacle_hits.copy()
         if self.config.floor_veto is not None:
             i = np.flatnonzero(hits)
-            out = hits.flat[i] < self.config.floor_veto * self.floor_passes.flat[i]
-            hits.flat[i[out]] = 0
+            hits.flat[i[self._outvoted(i, self.config.floor_veto)]] = 0
         return hits
+
+    def _outvoted(self, flat_cells: np.ndarray, veto: float) -> np.ndarray:
+        """Which of the cells (flat indices) have fewer depth points than veto times the
+        floor scans that passed through them."""
+        return self.obstacle_hits.flat[flat_cells] < veto * self.floor_passes.flat[flat_cells]
 
     @property
     def floor_obstacle(self) -> np.ndarray:
