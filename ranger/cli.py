@@ -6,8 +6,9 @@ import json
 import math
 import sys
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -615,20 +616,15 @@ def bench_geometry(
             run_video_geometry_bench,
         )
 
-        vbar = tqdm(total=scenes, desc="tour videos", unit="video", file=sys.stderr)
-        try:
-            vreport = run_video_geometry_bench(
-                VideoBenchConfig(videos, scenes, seed, width, height),
-                lambda done, total: vbar.update(1),
-            )
-        except ValueError as err:
-            raise _fail(str(err)) from None
-        finally:
-            vbar.close()
-        typer.echo(format_video_geometry_table(vreport))
-        typer.echo("ground truth: the tours' recorded poses; the SLAM only sees the video's frames")
-        if json_out is not None:
-            _write_json(json_out, vreport)
+        _bench_report(
+            tqdm(total=scenes, desc="tour videos", unit="video", file=sys.stderr),
+            lambda tick: run_video_geometry_bench(
+                VideoBenchConfig(videos, scenes, seed, width, height), tick
+            ),
+            format_video_geometry_table,
+            "ground truth: the tours' recorded poses; the SLAM only sees the video's frames",
+            json_out,
+        )
         return
     from ranger.eval.geometry_bench import (
         GeometryBenchConfig,
@@ -637,15 +633,32 @@ def bench_geometry(
     )
 
     cfg = GeometryBenchConfig(scenes, episodes_per_scene, seed, max_steps, width, height, query)
-    bar = tqdm(total=scenes * episodes_per_scene, desc="geometry", unit="ep", file=sys.stderr)
+    _bench_report(
+        tqdm(total=scenes * episodes_per_scene, desc="geometry", unit="ep", file=sys.stderr),
+        lambda tick: run_geometry_bench(cfg, tick),
+        format_geometry_table,
+        "ground truth: the simulator's poses and depth; the backends only see RGB + actions",
+        json_out,
+    )
+
+
+def _bench_report(
+    bar: Any,
+    run: Callable[[Callable[[int, int], None]], dict[str, object]],
+    table: Callable[[dict[str, object]], str],
+    footer: str,
+    json_out: Path | None,
+) -> None:
+    """Run a benchmark with a progress bar (one tick per unit done), print its table and
+    footer, and write its report when asked; a ValueError is a clean CLI error."""
     try:
-        report = run_geometry_bench(cfg, lambda done, total: bar.update(1))
+        report = run(lambda done, total: bar.update(1))
     except ValueError as err:
         raise _fail(str(err)) from None
     finally:
         bar.close()
-    typer.echo(format_geometry_table(report))
-    typer.echo("ground truth: the simulator's poses and depth; the backends only see RGB + actions")
+    typer.echo(table(report))
+    typer.echo(footer)
     if json_out is not None:
         _write_json(json_out, report)
 

@@ -195,3 +195,21 @@ def test_cached_tour_videos_are_kept_apart_by_picture_size(small_scene, tmp_path
         assert ok and bgr.shape[:2] == (h, w) and poses
         sizes.append(path.name)
     assert sizes[0] != sizes[1] and len(list(tmp_path.glob("*.mp4"))) == 2
+
+
+def test_bench_geometry_on_videos_rejects_bad_input_cleanly(tmp_path: Path) -> None:
+    res = CliRunner().invoke(
+        app,
+        [
+            "bench",
+            "geometry",
+            "--videos",
+            str(tmp_path),
+            "--scenes",
+            "0",
+            "--json",
+            str(tmp_path / "r.json"),
+        ],
+    )
+    assert res.exit_code == 2 and "scenes must be >= 1" in res.output
+    assert not (tmp_path / "r.json").exists() and not list(tmp_path.glob("*.mp4"))

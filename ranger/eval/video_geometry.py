@@ -151,11 +151,11 @@ def run_video_geometry_bench(
 def format_video_geometry_table(report: dict[str, object]) -> str:
     records = report["records"]
     assert isinstance(records, list)
-    head = f"{'video':<24} {'used':>5} {'path m':>6} {'ATE m':>6} {'rigid m':>7} {'scale':>6} {'head rms':>8} {'head max':>8} {'lost':>5} {'loops':>5} {'ms p50':>6}"
+    head = f"{'video':<30} {'used':>5} {'path m':>6} {'ATE m':>6} {'rigid m':>7} {'scale':>6} {'head rms':>8} {'head max':>8} {'lost':>5} {'loops':>5} {'ms p50':>6}"
     lines = [head, "-" * len(head)]
     for r in records:
         lines.append(
-            f"{r['video'][:24]:<24} {r['frames_used']:>5} {r['path_length_m']:>6.1f} {r['ate_rmse_m']:>6.2f} "
+            f"{r['video'][:30]:<30} {r['frames_used']:>5} {r['path_length_m']:>6.1f} {r['ate_rmse_m']:>6.2f} "
             f"{r['ate_rigid_rmse_m']:>7.2f} {r['scale_error']:>6.3f} {r['heading_rmse_deg']:>8.1f} "
             f"{r['heading_max_deg']:>8.1f} {r['lost_frames']:>5} {r['loop_closures']:>5} {r['step_ms_median']:>6.1f}"
         )
@@ -163,7 +163,7 @@ def format_video_geometry_table(report: dict[str, object]) -> str:
     assert isinstance(s, dict)
     lines.append("-" * len(head))
     lines.append(
-        f"{'mean':<24} {s['frames_used']:>5} {s['path_length_m_mean']:>6.1f} {s['ate_rmse_m_mean']:>6.2f} "
+        f"{'mean':<30} {s['frames_used']:>5} {s['path_length_m_mean']:>6.1f} {s['ate_rmse_m_mean']:>6.2f} "
         f"{s['ate_rigid_rmse_m_mean']:>7.2f} {s['scale_error_mean']:>6.3f} {s['heading_rmse_deg_mean']:>8.1f} "
         f"{s['heading_max_deg_max']:>8.1f} {s['lost_frames']:>5} {s['loop_closures']:>5} {s['step_ms_median']:>6.1f}"
     )
