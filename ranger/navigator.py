@@ -882,17 +882,7 @@ class Navigator:
                     relaxed = False
                     reach = self.local.reach_field(g, pose, include=include)
                     continue
-                if goal_emb is not None and self.grids.drop_prior_obstacles():
-                    # the videos' obstacles closed every way on: a video attached a little
-                    # off (its own drift) or out of date (furniture moved), so the robot's
-                    # own map decides from here
-                    g = self._planning_grids()
-                    self._scan_turns = _LOOK_ROUND_TURNS  # looked round already
-                    relaxed = False
-                    reach = self.local.reach_field(g, pose)
-                    continue
-                if goal_emb is not None and self._stuck < len(s.stuck_min_hits):
-                    self._stuck += 1
+                if goal_emb is not None and self._loosen_map():
                     g = self._planning_grids()
                     self._scan_turns = _LOOK_ROUND_TURNS  # looked round already
                     relaxed = False
@@ -934,6 +924,20 @@ class Navigator:
                 return Action.LOOK_DOWN, target, target.mode.value
             return plan.action, target, target.mode.value
         return Action.TURN_LEFT, None, "recover"
+
+    def _loosen_map(self) -> bool:
+        """One more way out when nothing is reachable: first forget the videos' obstacles
+        (a video attached a little off, by its own drift, or out of date, furniture moved,
+        puts walls across the way: the robot's own map decides from here), then plan on
+        maps that take more depth points per obstacle (the next of stuck_min_hits); False
+        when none is left."""
+        assert self.grids is not None
+        if self.grids.drop_prior_obstacles():
+            return True
+        if self._stuck < len(self.config.settings.stuck_min_hits):
+            self._stuck += 1
+            return True
+        return False
 
     def _planning_grids(self) -> OccupancyGrids:
         """The map to plan on: the map itself, or once a find() was stuck, a view of it that

@@ -70,8 +70,8 @@ def _warp(layer: np.ndarray, M: np.ndarray, shape: tuple[int, int]) -> np.ndarra
 def absorb_grids(dst: OccupancyGrids, src: OccupancyGrids, T_dst_src: np.ndarray) -> None:
     """Add src's obstacle hits that its floor veto kept (and its floor-scan obstacles) to
     dst's prior_hits (obstacles until the robot sees the floor there itself), its blocked
-    cells to dst's, and what src observed to dst's prior_seen (frontiers look past it first; the robot's
-    own explored map stays its own); src is unchanged."""
+    cells to dst's, and what src observed to dst's prior_seen (frontiers look past it
+    first; the robot's own explored map stays its own); src is unchanged."""
     if dst.config.resolution_m != src.config.resolution_m:
         raise ValueError("grids of different resolutions cannot be merged")
     r = dst.config.resolution_m
