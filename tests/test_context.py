@@ -326,6 +326,35 @@ def test_merged_grids_and_objects_land_where_the_transform_puts_them() -> None:
     assert len(live) == 1 and live.get(ids[0]).n_detections == 6  # type: ignore[union-attr]
 
 
+def _box_points(x_m: float, y_m: float) -> np.ndarray:
+    """A 0.4 m cube of points (5 cm apart) centred at (x_m, y_m, 0.4)."""
+    g = np.arange(-0.2, 0.2001, 0.05)
+    xx, yy, zz = np.meshgrid(g, g, g, indexing="ij")
+    return np.stack([xx.ravel() + x_m, yy.ravel() + y_m, zz.ravel() + 0.4], axis=1)
+
+
+def test_the_robots_sighting_places_a_videos_object() -> None:
+    """Regression: a video's object fused with the robot's own detection of it kept the
+    video's points, shifted by the attach error; the goal region took in both, and the
+    robot (privileged geometry) stopped short of the real bed."""
+    from ranger.mapping.object_map import ObjectObservation
+
+    feature = np.eye(4, dtype=np.float32)[1]
+    shifted = MappedObject(0, _box_points(2.3, 0.0), feature, 0.8, Counter(bed=4), 4)
+    live = ObjectMap()
+    (oid,) = live.absorb([shifted], np.eye(4), step=3)
+    seen = _box_points(2.0, 0.0)
+    assert live.update([ObjectObservation("bed", 0.7, seen, feature)], step=9) == [oid]
+    o = live.get(oid)
+    assert o is not None and not o.unverified and o.n_detections == 5
+    assert o.points[:, 0].max() < 2.25  # none of the video's points (out to 2.5 m) are left
+    # and a second video of the bed, attached 0.3 m off, adds its counts, not its points
+    live.absorb([shifted], np.eye(4), step=12)
+    o = live.get(oid)
+    assert o is not None and len(live) == 1 and o.n_detections == 9
+    assert o.points[:, 0].max() < 2.25
+
+
 def test_absorbed_grids_keep_the_video_maps_floor_veto() -> None:
     """Regression: stray depth points that the video's own floor scans outvoted came back
     as prior obstacles in the robot's map."""

@@ -197,13 +197,19 @@ class ObjectMap:
         return oid
 
     def _fuse(
-        self, best: MappedObject, obs: ObjectObservation, labels: Counter[str], n: int
+        self,
+        best: MappedObject,
+        obs: ObjectObservation,
+        labels: Counter[str],
+        n: int,
+        points: tuple[np.ndarray, float | None],
     ) -> None:
-        """Merge n detections' worth of obs into best (feature weighted by counts)."""
+        """Merge n detections' worth of obs into best (feature weighted by counts), with
+        points (and stand-in range) as the caller chose them."""
         best.feature = normalize(best.feature * best.n_detections + obs.feature * n).astype(
             np.float32
         )
-        best.points, best.contact_range_m = self._fused_points(best, obs)
+        best.points, best.contact_range_m = points
         best.confidence = max(best.confidence, obs.score)
         best.label_counts.update(labels)
         best.n_detections += n
@@ -240,7 +246,15 @@ class ObjectMap:
             if best is None:
                 ids.append(self._add(obs, Counter({obs.label: 1}), 1, step))
                 continue
-            self._fuse(best, obs, Counter({obs.label: 1}), 1)
+            # a prior's points are only as good as the transform that attached it (off by
+            # the video's drift): the first live sighting places the object in the robot's
+            # own frame, where it stops, and the video's points go
+            points = (
+                (obs.points_world, obs.contact_range_m)
+                if best.unverified
+                else self._fused_points(best, obs)
+            )
+            self._fuse(best, obs, Counter({obs.label: 1}), 1, points)
             best.last_step = step
             best.unverified = False
             ids.append(best.id)
@@ -252,7 +266,10 @@ class ObjectMap:
         """Moved copies of another map's objects (T_dst_src, 4x4), fused with a matching
         object here by the same association rule as detections, else added. The copies are
         unverified and their in-view counters start at zero, so only what the robot sees
-        decides whether they are confirmed; the sources are left unchanged. Returns the ids."""
+        decides whether they are confirmed; the sources are left unchanged. A copy that fuses
+        with an object the robot placed by depth adds its feature and counts, not its points;
+        an unverified object's points give way to the first live detection of it. Returns
+        the ids."""
         ids = []
         for src in objects:
             pts = src.points @ T_dst_src[:3, :3].T + T_dst_src[:3, 3]
@@ -265,7 +282,10 @@ class ObjectMap:
                 self._objects[oid].unverified = True
                 ids.append(oid)
                 continue
-            self._fuse(best, obs, src.label_counts, src.n_detections)
+            # an object the robot placed by depth keeps its own points (see update)
+            live = not best.unverified and best.contact_range_m is None
+            points = (best.points, None) if live else self._fused_points(best, obs)
+            self._fuse(best, obs, src.label_counts, src.n_detections, points)
             ids.append(best.id)
         return ids
 
