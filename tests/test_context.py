@@ -355,6 +355,26 @@ def test_the_robots_sighting_places_a_videos_object() -> None:
     assert o.points[:, 0].max() < 2.25
 
 
+def test_placements_on_one_keyframe_do_not_attach_alone() -> None:
+    """Regression: two of a video's keyframes placed on the robot's first (and only)
+    keyframe agreed with each other and attached the video 0.75 m off, with perfect
+    geometry; they shared that keyframe's features, and with them one wrong match. Two
+    placements must be verified against different keyframes, and the transform is the
+    inlier-weighted mean of those that agree, not the last one."""
+    from ranger.context.attach import Candidate, agreed
+
+    wrong = Candidate(planar_transform(0.34, 0.67, 0.01), entry=0, inliers=25)
+    also = Candidate(planar_transform(0.20, 0.50, 0.0), entry=0, inliers=29)
+    assert agreed([wrong], also, 0.5, math.radians(10.0)) is None
+    right = Candidate(planar_transform(0.02, -0.04, 0.012), entry=3, inliers=60)
+    assert agreed([wrong, also], right, 0.5, math.radians(10.0)) is None  # 0.5 m+ apart
+    again = Candidate(planar_transform(-0.02, 0.04, -0.012), entry=5, inliers=60)
+    T = agreed([wrong, also, right], again, 0.5, math.radians(10.0))
+    assert T is not None
+    x, y, yaw = planar_of(T)
+    assert abs(x) < 1e-9 and abs(y) < 1e-9 and abs(yaw) < 1e-9
+
+
 def test_absorbed_grids_keep_the_video_maps_floor_veto() -> None:
     """Regression: stray depth points that the video's own floor scans outvoted came back
     as prior obstacles in the robot's map."""
@@ -395,7 +415,7 @@ def test_a_video_with_the_target_gives_a_direct_path(
     assert att.attached and att.step is not None and att.step <= 30, att
     assert math.hypot(att.transform[0], att.transform[1]) < 0.2  # type: ignore[index]
     assert res.found and res.reason == StopReason.REACHED
-    assert res.steps < plain.steps or res.steps <= 40, (res.steps, plain.steps)
+    assert res.steps < plain.steps or res.steps <= 40, (res.steps, plain.steps, att)
     assert rep.source == prior.source
     # the object it stopped at was verified by the robot's own camera
     assert res.object is not None and not any(

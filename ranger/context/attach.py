@@ -4,9 +4,12 @@ A prior attaches when two independent verified placements agree on the same fram
 transform T_live_prior: either two live frames located in the prior's place index (the robot
 recognises where it is), or two of the prior's keyframes located in the live index (a new
 video of a place already mapped). One placement is never enough: two agreeing ones make an
-accidental match between similar-looking places very unlikely. Until then the prior stays
-pending and every tracked live frame is offered to it; a video of another place simply never
-attaches.
+accidental match between similar-looking places very unlikely. Independent means verified
+against different keyframes of the searched index: two prior keyframes placed on the one
+live keyframe share its features, and with them one wrong placement (seen 0.75 m off with
+perfect geometry). The transform merged is the inlier-weighted mean of the placements that
+agree, not the last one. Until then the prior stays pending and every tracked live frame is
+offered to it; a video of another place simply never attaches.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ranger.context.place import PlaceIndex, frame_transform, planar_of
+from ranger.context.place import PlaceIndex, frame_transform, planar_of, planar_transform
 from ranger.context.prior import PriorMap, transforms_agree
 from ranger.planning.fmm import Pose2D
 
@@ -51,17 +54,49 @@ class AttachReport:
     tries: int
 
 
+@dataclass(frozen=True)
+class Candidate:
+    """One verified placement: the transform it implies (4x4), the keyframe of the searched
+    index it was verified against, and its inliers."""
+
+    T_live_prior: np.ndarray
+    entry: int
+    inliers: int
+
+
+def consensus(candidates: list[Candidate]) -> np.ndarray:
+    """The inlier-weighted mean of planar transforms (circular mean of the yaws)."""
+    w = np.array([c.inliers for c in candidates], dtype=np.float64)
+    xyz = np.array([planar_of(c.T_live_prior) for c in candidates])
+    yaw = math.atan2(float(w @ np.sin(xyz[:, 2])), float(w @ np.cos(xyz[:, 2])))
+    return planar_transform(float(w @ xyz[:, 0] / w.sum()), float(w @ xyz[:, 1] / w.sum()), yaw)
+
+
+def agreed(
+    earlier: list[Candidate], new: Candidate, meters: float, radians: float
+) -> np.ndarray | None:
+    """T_live_prior once new agrees (within meters and radians) with an earlier placement
+    verified against another keyframe: the consensus of new and all earlier ones it agrees
+    with; else None."""
+    agree = [
+        c for c in earlier if transforms_agree(c.T_live_prior, new.T_live_prior, meters, radians)
+    ]
+    if not any(c.entry != new.entry for c in agree):
+        return None
+    return consensus([*agree, new])
+
+
 class _Pending:
     def __init__(self, prior: PriorMap) -> None:
         self.prior = prior
-        self.candidates: list[np.ndarray] = []
+        self.candidates: list[Candidate] = []
         self.tries = 0
         self.frames = 0
 
-    def offer(self, T_live_prior: np.ndarray, memory: int, m: float, rad: float) -> bool:
-        agree = any(transforms_agree(c, T_live_prior, m, rad) for c in self.candidates)
-        self.candidates = [*self.candidates, T_live_prior][-memory:]
-        return agree
+    def offer(self, new: Candidate, memory: int, m: float, rad: float) -> np.ndarray | None:
+        T = agreed(self.candidates, new, m, rad)
+        self.candidates = [*self.candidates, new][-memory:]
+        return T
 
 
 class PriorAttacher:
@@ -122,8 +157,9 @@ class PriorAttacher:
             pl = p.prior.index.locate(rgb, camera_height_m, pitch_rad)
             if pl is None:
                 continue
-            T = frame_transform(T_live_cam, pl.T_index_cam)
-            if p.offer(T, c.memory, c.agree_m, c.agree_rad):
+            cand = Candidate(frame_transform(T_live_cam, pl.T_index_cam), pl.entry, pl.inliers)
+            T = p.offer(cand, c.memory, c.agree_m, c.agree_rad)
+            if T is not None:
                 out.append(self._done(p, T, step, pl.inliers))
         return out
 
@@ -144,8 +180,11 @@ class PriorAttacher:
                 pl = live.locate_entry(e, Pose2D.from_T_world_cam(e.T_world_cam).pitch_rad)
                 if pl is None:
                     continue
-                T = frame_transform(pl.T_index_cam, e.T_world_cam)
-                if p.offer(T, c.memory, c.agree_m, c.agree_rad):
+                cand = Candidate(
+                    frame_transform(pl.T_index_cam, e.T_world_cam), pl.entry, pl.inliers
+                )
+                T = p.offer(cand, c.memory, c.agree_m, c.agree_rad)
+                if T is not None:
                     out.append(self._done(p, T, step, pl.inliers))
                     break
         return out
