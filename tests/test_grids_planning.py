@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -498,6 +499,33 @@ def test_object_given_up_is_retried_when_seen_close() -> None:
     near.last_step = 5  # detected now, close by: tried again
     t = planner.select(_ctx(g, [near], step=5))
     assert t is not None and t.object_id == 1 and "object:1" not in planner.blacklist
+
+
+def test_a_detour_restarts_the_progress_count() -> None:
+    """Regression: a video showed a way to the bed that a wall closed; the robot turned
+    round and took the longer way, closing in on it step by step, but never got nearer
+    than it had been before the wall was seen, and the bed was given up for want of
+    progress (the contextual test episode took 265 steps instead of 64). Progress counts
+    from the new length of the way once it grows by detour_m; a target that gets no nearer
+    is still given up."""
+    g = _grids()
+    _room(g)
+    goal_feat = np.array([1.0, 0.0], np.float32)
+    bed = _object(np.array([[1.2, 0.0, 0.4], [1.25, 0.0, 0.4]]), goal_feat, 0.9, oid=1)
+    base = _ctx(g, [bed], step=10)  # last detected at step 0, not now
+
+    def at(extra_m: float) -> PlanContext:
+        return replace(base, reach=base.reach + np.float32(extra_m))
+
+    planner = HierarchicalPlanner(PlannerConfig(stall_steps=3))
+    for _ in range(2):  # chosen, then measured
+        assert planner.select(at(0.0)).object_id == 1  # type: ignore[union-attr]
+    for k in range(8):  # the way is 2 m longer, and the robot gains 0.3 m a step
+        t = planner.select(at(2.0 - 0.3 * k))
+        assert t is not None and t.object_id == 1, k
+    for _ in range(5):  # then it gets no nearer
+        t = planner.select(at(-0.4))
+    assert planner.blacklist.get("object:1") == "no progress"
 
 
 def test_the_object_being_approached_keeps_the_goal() -> None:

@@ -53,16 +53,18 @@ class PlannerConfig:
     match_margin of the best vocabulary match and at least match_min; approach_m: stop
     distance from the object's points; budget_steps (+ budget_steps_per_m per meter of path
     when it is chosen): steps before an unreached target is blacklisted (a goal 10 m away
-    that a video showed needs more than one a room away); distance_weight: value lost per meter of travel; hysteresis: score margin a
-    new frontier needs to replace the current one; frontier_visited_m: frontiers this close
-    to the robot are being explored already; stall_steps: steps without getting 0.25 m
-    closer before a target is given up; ban_radius_m: frontiers this close to a banned one
-    are banned too; retry_near_m: an object given up for want of progress is tried again
-    when it is detected within this path distance; own_margin_m: obstacles this close to an
-    object's points are its own and do not hide it from an approach cell (a floor scan maps
-    an object's foot apart from the points depth gave it); object_hysteresis_m: path meters
-    another matching object must be nearer by to replace the object being approached (two
-    fragments of one bed took turns as the goal until both failed verification)."""
+    that a video showed needs more than one a room away); distance_weight: value lost per
+    meter of travel; hysteresis: score margin a new frontier needs to replace the current
+    one; frontier_visited_m: frontiers this close to the robot are being explored already;
+    stall_steps: steps without getting 0.25 m closer before a target is given up; detour_m:
+    a path that grows by more than this (meters) restarts that count from the new length;
+    ban_radius_m: frontiers this close to a banned one are banned too; retry_near_m: an
+    object given up for want of progress is tried again when it is detected within this path
+    distance; own_margin_m: obstacles this close to an object's points are its own and do
+    not hide it from an approach cell (a floor scan maps an object's foot apart from the
+    points depth gave it); object_hysteresis_m: path meters another matching object must be
+    nearer by to replace the object being approached (two fragments of one bed took turns as
+    the goal until both failed verification)."""
 
     sigma_obj: float = 0.7
     tau_obs: int = 4
@@ -77,6 +79,7 @@ class PlannerConfig:
     frontier_choice: FrontierChoice = FrontierChoice.VALUE
     frontier_visited_m: float = 0.3
     stall_steps: int = 25
+    detour_m: float = 1.0
     ban_radius_m: float = 0.6
     own_margin_m: float = 0.1
     object_hysteresis_m: float = 1.0
@@ -284,6 +287,10 @@ class HierarchicalPlanner:
                 else math.inf
             )
             if d < self._best_distance - 0.25:
+                self._best_distance, self._last_progress = d, self._since
+            elif math.isfinite(d) and d > self._best_distance + c.detour_m:
+                # the map showed the way to be longer (a wall where none was mapped, a
+                # doorway marked blocked): progress counts along the new way
                 self._best_distance, self._last_progress = d, self._since
             if self._since > self._budget:
                 self.ban(self._current.key, "unreached within the step budget")
