@@ -359,20 +359,25 @@ def test_placements_on_one_keyframe_do_not_attach_alone() -> None:
     """Regression: two of a video's keyframes placed on the robot's first (and only)
     keyframe agreed with each other and attached the video 0.75 m off, with perfect
     geometry; they shared that keyframe's features, and with them one wrong match. Two
-    placements must be verified against different keyframes, and the transform is the
-    inlier-weighted mean of those that agree, not the last one."""
+    placements must come from different live views (two live frames are two views even
+    when both match one keyframe of the video), and the transform is the inlier-weighted
+    mean of those that agree, not the last one."""
     from ranger.context.attach import Candidate, agreed
 
-    wrong = Candidate(planar_transform(0.34, 0.67, 0.01), entry=0, inliers=25)
-    also = Candidate(planar_transform(0.20, 0.50, 0.0), entry=0, inliers=29)
-    assert agreed([wrong], also, 0.5, math.radians(10.0)) is None
-    right = Candidate(planar_transform(0.02, -0.04, 0.012), entry=3, inliers=60)
-    assert agreed([wrong, also], right, 0.5, math.radians(10.0)) is None  # 0.5 m+ apart
-    again = Candidate(planar_transform(-0.02, 0.04, -0.012), entry=5, inliers=60)
-    T = agreed([wrong, also, right], again, 0.5, math.radians(10.0))
+    rad = math.radians(10.0)
+    wrong = Candidate(planar_transform(0.34, 0.67, 0.01), ("live keyframe", 0), 25)
+    also = Candidate(planar_transform(0.20, 0.50, 0.0), ("live keyframe", 0), 29)
+    assert agreed([wrong], also, 0.5, rad) is None
+    right = Candidate(planar_transform(0.02, -0.04, 0.012), ("frame", 3), 60)
+    assert agreed([wrong, also], right, 0.5, rad) is None  # 0.5 m+ from both
+    again = Candidate(planar_transform(-0.02, 0.04, -0.012), ("frame", 4), 60)
+    T = agreed([wrong, also, right], again, 0.5, rad)
     assert T is not None
     x, y, yaw = planar_of(T)
     assert abs(x) < 1e-9 and abs(y) < 1e-9 and abs(yaw) < 1e-9
+    # a second live keyframe is another view
+    other = Candidate(planar_transform(0.25, 0.55, 0.0), ("live keyframe", 1), 25)
+    assert agreed([wrong, also], other, 0.5, rad) is not None
 
 
 def test_absorbed_grids_keep_the_video_maps_floor_veto() -> None:

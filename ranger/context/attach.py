@@ -4,11 +4,11 @@ A prior attaches when two independent verified placements agree on the same fram
 transform T_live_prior: either two live frames located in the prior's place index (the robot
 recognises where it is), or two of the prior's keyframes located in the live index (a new
 video of a place already mapped). One placement is never enough: two agreeing ones make an
-accidental match between similar-looking places very unlikely. Independent means verified
-against different keyframes of the searched index: two prior keyframes placed on the one
-live keyframe share its features, and with them one wrong placement (seen 0.75 m off with
-perfect geometry). The transform merged is the inlier-weighted mean of the placements that
-agree, not the last one. Until then the prior stays pending and every tracked live frame is
+accidental match between similar-looking places very unlikely. Independent means from
+different live views: two of the video's keyframes placed on the one live keyframe share
+its features, and with them one wrong match (seen 0.75 m off with perfect geometry); two
+live frames are two views even when both match the video's last keyframe. The transform
+merged is the inlier-weighted mean of the placements that agree, not the last one. Until then the prior stays pending and every tracked live frame is
 offered to it; a video of another place simply never attaches.
 """
 
@@ -56,11 +56,11 @@ class AttachReport:
 
 @dataclass(frozen=True)
 class Candidate:
-    """One verified placement: the transform it implies (4x4), the keyframe of the searched
-    index it was verified against, and its inliers."""
+    """One verified placement: the transform it implies (4x4), the live view it came from
+    (a live frame, or a keyframe of the live index) and its inliers."""
 
     T_live_prior: np.ndarray
-    entry: int
+    view: tuple[str, int]
     inliers: int
 
 
@@ -76,12 +76,12 @@ def agreed(
     earlier: list[Candidate], new: Candidate, meters: float, radians: float
 ) -> np.ndarray | None:
     """T_live_prior once new agrees (within meters and radians) with an earlier placement
-    verified against another keyframe: the consensus of new and all earlier ones it agrees
-    with; else None."""
+    from another live view: the consensus of new and all earlier ones it agrees with; else
+    None."""
     agree = [
         c for c in earlier if transforms_agree(c.T_live_prior, new.T_live_prior, meters, radians)
     ]
-    if not any(c.entry != new.entry for c in agree):
+    if not any(c.view != new.view for c in agree):
         return None
     return consensus([*agree, new])
 
@@ -157,7 +157,9 @@ class PriorAttacher:
             pl = p.prior.index.locate(rgb, camera_height_m, pitch_rad)
             if pl is None:
                 continue
-            cand = Candidate(frame_transform(T_live_cam, pl.T_index_cam), pl.entry, pl.inliers)
+            cand = Candidate(
+                frame_transform(T_live_cam, pl.T_index_cam), ("frame", p.frames), pl.inliers
+            )
             T = p.offer(cand, c.memory, c.agree_m, c.agree_rad)
             if T is not None:
                 out.append(self._done(p, T, step, pl.inliers))
@@ -181,7 +183,9 @@ class PriorAttacher:
                 if pl is None:
                     continue
                 cand = Candidate(
-                    frame_transform(pl.T_index_cam, e.T_world_cam), pl.entry, pl.inliers
+                    frame_transform(pl.T_index_cam, e.T_world_cam),
+                    ("live keyframe", pl.entry),
+                    pl.inliers,
                 )
                 T = p.offer(cand, c.memory, c.agree_m, c.agree_rad)
                 if T is not None:
