@@ -324,13 +324,16 @@ class SimVideoAdapter:
         self._seed = seed
 
     def inputs(self, stream: VideoStream) -> VideoInputs:
+        p = self._preset
+        # the RGB geometry reads only the frames: the semantic sensor's ground truth can be
+        # cast at every second pixel (a quarter of the rays, the largest part of a preview)
+        stride = 2 if p.geometry == GeometryKind.RGB else 1
         try:
-            playback = TourPlayback.for_video(self._world, stream.source)
+            playback = TourPlayback.for_video(self._world, stream.source, stride)
         except ValueError as err:
             raise ValueError(
                 f"{err} (the simulator's semantic sensor needs the tour's poses file beside the video)"
             ) from None
-        p = self._preset
         perception = (
             p.perception.setup(playback, self._text, self._seed)
             if isinstance(p.perception, SimPerceptionConfig)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from ranger.camera import CameraIntrinsics, T_world_cam_from_agent
 from ranger.envs.sim.categories import category_id
@@ -68,6 +69,24 @@ def test_render_is_deterministic_and_textured(small_world) -> None:  # type: ign
     assert len(np.unique(a.rgb.reshape(-1, 3), axis=0)) > 500
     assert np.isfinite(a.depth_m).all()
     assert (a.instance_ids >= 0).all()
+
+
+def test_strided_labels_are_exact_at_their_pixels(small_world) -> None:  # type: ignore[no-untyped-def]
+    """render_labels(stride=2) casts a quarter of the rays: exact at even pixels, each
+    repeated over its 2 x 2 block, so only edges differ."""
+    w = small_world
+    rows, cols = np.nonzero(w.navgrid.navigable)
+    x, y = w.navgrid.to_world(rows[len(rows) // 3], cols[len(cols) // 3])
+    T = T_world_cam_from_agent(float(x), float(y), 1.1, 0.0, 0.88)
+    full, half = w.renderer.render_labels(T), w.renderer.render_labels(T, stride=2)
+    for name in ("depth_m", "instance_ids", "category_ids"):
+        a, b = getattr(full, name), getattr(half, name)
+        assert a.shape == b.shape and a.dtype == b.dtype, name
+        assert np.array_equal(a[::2, ::2], b[::2, ::2]), name
+        assert np.array_equal(b[1::2, 1::2], b[::2, ::2]), name
+    assert (full.instance_ids == half.instance_ids).mean() > 0.97
+    with pytest.raises(ValueError, match="stride"):
+        w.renderer.render_labels(T, stride=0)
 
 
 def test_render_labels_match_the_full_render(small_world) -> None:  # type: ignore[no-untyped-def]

@@ -85,6 +85,7 @@ class Renderer:
             lights[0] = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] - 0.2, 1.0)
         self._lights = lights
         self._rays = np.empty((len(self._rays_cam), 6), dtype=np.float32)
+        self._strided: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @property
     def raycasting_scene(self) -> o3d.t.geometry.RaycastingScene:
@@ -92,10 +93,27 @@ class Renderer:
 
     def cast(self, T_world_cam: np.ndarray) -> dict[str, np.ndarray]:
         """Raw hits for every pixel: t_hit (meters along unit rays), primitive ids, normals."""
-        rotate_rays(self._rays_cam, np.ascontiguousarray(T_world_cam, dtype=np.float32), self._rays)
-        hits = cast_rays(self._rc, self._rays)
-        hits["dirs"] = self._rays[:, 3:]
+        return self._cast(T_world_cam, self._rays_cam, self._rays)
+
+    def _cast(
+        self, T_world_cam: np.ndarray, rays_cam: np.ndarray, out: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        rotate_rays(rays_cam, np.ascontiguousarray(T_world_cam, dtype=np.float32), out)
+        hits = cast_rays(self._rc, out)
+        hits["dirs"] = out[:, 3:]
         return hits
+
+    def _strided_rays(self, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Camera rays, their z and a world-ray buffer of every stride-th pixel (each way)."""
+        if stride not in self._strided:
+            h, w = self.intrinsics.height, self.intrinsics.width
+            rays = self._rays_cam.reshape(h, w, 3)[::stride, ::stride].reshape(-1, 3).copy()
+            self._strided[stride] = (
+                rays,
+                rays[:, 2].copy(),
+                np.empty((len(rays), 6), dtype=np.float32),
+            )
+        return self._strided[stride]
 
     def render(self, T_world_cam: np.ndarray) -> RenderOutput:
         """RGB plus privileged depth / instance / category images of one view."""
@@ -133,12 +151,22 @@ class Renderer:
             rgb=rgb.reshape(h, w, 3),
         )
 
-    def render_labels(self, T_world_cam: np.ndarray) -> LabelOutput:
+    def render_labels(self, T_world_cam: np.ndarray, stride: int = 1) -> LabelOutput:
         """Depth, instance and category ids of one view, as render gives them, without
-        shading the colours (a third of a render's time)."""
-        hits = self.cast(T_world_cam)
+        shading the colours (a third of a render's time). stride > 1 casts only every
+        stride-th pixel's ray each way and repeats its labels over the stride x stride block
+        it starts (stride^2 times fewer rays; the pixels at multiples of stride are exact)."""
+        if stride < 1:
+            raise ValueError(f"stride must be >= 1, got {stride}")
         h, w = self.intrinsics.height, self.intrinsics.width
-        n = h * w
+        if stride == 1:
+            rays_cam, z_cam, buf = self._rays_cam, self._z_cam, self._rays
+            hh, ww = h, w
+        else:
+            rays_cam, z_cam, buf = self._strided_rays(stride)
+            hh, ww = -(-h // stride), -(-w // stride)
+        hits = self._cast(T_world_cam, rays_cam, buf)
+        n = hh * ww
         depth = np.empty(n, dtype=np.float32)
         inst = np.empty(n, dtype=np.int32)
         cat = np.empty(n, dtype=np.int32)
@@ -147,9 +175,16 @@ class Renderer:
             hits["primitive_ids"],
             self._face_instance,
             self._instance_category,
-            self._z_cam,
+            z_cam,
             depth,
             inst,
             cat,
         )
-        return LabelOutput(depth.reshape(h, w), inst.reshape(h, w), cat.reshape(h, w))
+
+        def full(a: np.ndarray) -> np.ndarray:
+            a = a.reshape(hh, ww)
+            if stride == 1:
+                return a
+            return np.repeat(np.repeat(a, stride, axis=0), stride, axis=1)[:h, :w]
+
+        return LabelOutput(full(depth), full(inst), full(cat))

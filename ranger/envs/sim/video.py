@@ -272,18 +272,22 @@ class TourPlayback:
     PRIVILEGED: evaluation and the simulator's perception only; the RGB-only geometry
     never reads it."""
 
-    def __init__(self, world: SimWorld, poses: list[np.ndarray]) -> None:
+    def __init__(self, world: SimWorld, poses: list[np.ndarray], label_stride: int = 1) -> None:
         self._world = world
         self._poses = poses
+        self._stride = label_stride
         self._index = -1
         self._cache: tuple[int, LabelOutput] | None = None
 
     @classmethod
-    def for_video(cls, world: SimWorld, video: Path | str) -> TourPlayback:
+    def for_video(cls, world: SimWorld, video: Path | str, label_stride: int = 1) -> TourPlayback:
+        """The playback of a video that ranger sim video wrote (its poses file beside it).
+        label_stride: see Renderer.render_labels (2: a quarter of the rays, for the semantic
+        sensor alone; the privileged geometry's depth wants every pixel)."""
         scene, poses = load_tour_poses(poses_path(video))
         if scene != world.scene.name:
             raise ValueError(f"{video}: a tour of scene {scene!r}, not of {world.scene.name!r}")
-        return cls(world, poses)
+        return cls(world, poses, label_stride)
 
     @property
     def world(self) -> SimWorld:
@@ -307,7 +311,7 @@ class TourPlayback:
         if self._cache is None or self._cache[0] != self._index:
             self._cache = (
                 self._index,
-                self._world.renderer.render_labels(self._poses[self._index]),
+                self._world.renderer.render_labels(self._poses[self._index], self._stride),
             )
         return self._cache[1]
 
