@@ -1,15 +1,16 @@
 """Attaching prior maps (contextual videos) to the live map.
 
-A prior attaches when two independent verified placements agree on the same frame
-transform T_live_prior: either two live frames located in the prior's place index (the robot
+A prior attaches when two independent verified placements agree on the same frame transform
+T_live_prior: either two live frames located in the prior's place index (the robot
 recognises where it is), or two of the prior's keyframes located in the live index (a new
 video of a place already mapped). One placement is never enough: two agreeing ones make an
 accidental match between similar-looking places very unlikely. Independent means from
-different live views: two of the video's keyframes placed on the one live keyframe share
-its features, and with them one wrong match (seen 0.75 m off with perfect geometry); two
-live frames are two views even when both match the video's last keyframe. The transform
-merged is the inlier-weighted mean of the placements that agree, not the last one. Until then the prior stays pending and every tracked live frame is
-offered to it; a video of another place simply never attaches.
+different live views: two of the video's keyframes placed on the one live keyframe share its
+features, and with them one wrong match (seen 0.75 m off with perfect geometry); two live
+frames are two views even when both match the video's last keyframe. The transform merged is
+the inlier-weighted mean of the placements that agree, not the last one. Until then the
+prior stays pending and every tracked live frame is offered to it; a video of another place
+simply never attaches.
 """
 
 from __future__ import annotations

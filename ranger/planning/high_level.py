@@ -286,11 +286,11 @@ class HierarchicalPlanner:
                 if self._current.goal_mask.any()
                 else math.inf
             )
-            if d < self._best_distance - 0.25:
-                self._best_distance, self._last_progress = d, self._since
-            elif math.isfinite(d) and d > self._best_distance + c.detour_m:
-                # the map showed the way to be longer (a wall where none was mapped, a
-                # doorway marked blocked): progress counts along the new way
+            # nearer, or the map showed the way to be longer (a wall where none was
+            # mapped, a doorway marked blocked): progress counts from here
+            if d < self._best_distance - 0.25 or (
+                math.isfinite(d) and d > self._best_distance + c.detour_m
+            ):
                 self._best_distance, self._last_progress = d, self._since
             if self._since > self._budget:
                 self.ban(self._current.key, "unreached within the step budget")

@@ -85,7 +85,9 @@ class Renderer:
             lights[0] = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] - 0.2, 1.0)
         self._lights = lights
         self._rays = np.empty((len(self._rays_cam), 6), dtype=np.float32)
-        self._strided: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._strided: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {
+            1: (self._rays_cam, self._z_cam, self._rays)
+        }
 
     @property
     def raycasting_scene(self) -> o3d.t.geometry.RaycastingScene:
@@ -104,7 +106,8 @@ class Renderer:
         return hits
 
     def _strided_rays(self, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Camera rays, their z and a world-ray buffer of every stride-th pixel (each way)."""
+        """Camera rays, their z and a world-ray buffer of every stride-th pixel (each way;
+        made on first use)."""
         if stride not in self._strided:
             h, w = self.intrinsics.height, self.intrinsics.width
             rays = self._rays_cam.reshape(h, w, 3)[::stride, ::stride].reshape(-1, 3).copy()
@@ -159,12 +162,8 @@ class Renderer:
         if stride < 1:
             raise ValueError(f"stride must be >= 1, got {stride}")
         h, w = self.intrinsics.height, self.intrinsics.width
-        if stride == 1:
-            rays_cam, z_cam, buf = self._rays_cam, self._z_cam, self._rays
-            hh, ww = h, w
-        else:
-            rays_cam, z_cam, buf = self._strided_rays(stride)
-            hh, ww = -(-h // stride), -(-w // stride)
+        rays_cam, z_cam, buf = self._strided_rays(stride)
+        hh, ww = -(-h // stride), -(-w // stride)
         hits = self._cast(T_world_cam, rays_cam, buf)
         n = hh * ww
         depth = np.empty(n, dtype=np.float32)
