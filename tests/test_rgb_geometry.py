@@ -238,6 +238,38 @@ def test_relocalisation_after_a_blank_frame(apartment: SimWorld) -> None:
     assert abs(math.degrees(est.yaw_rad - dyaw)) < 2.0
 
 
+def test_a_relocalisation_the_commands_cannot_explain_is_not_believed(
+    apartment: SimWorld,
+) -> None:
+    """Regression: a relocalisation was accepted however far it was from the commanded
+    motion, and a wrong one threw the heading by 18 deg after four frames lost on a turn
+    (scene 0 ep 1). The sequence of the test above, but commanded: the robot was told to
+    turn left twice more, and the view that verifies against an older keyframe lies 150
+    deg from there. With a robot's commands that is not believed; the same view without
+    a command (a video) relocalises (test above)."""
+    start = next(p for p in _starts(apartment, 6) if _textured(apartment, p))
+    slam = MonocularSlam(apartment.renderer.intrinsics, H)
+    seq = [(None, start), (Action.MOVE_FORWARD, start.moved(0.25, 0, 0))]
+    p = seq[-1][1]
+    for _ in range(3):
+        p = p.moved(0, 0, math.radians(30))
+        seq.append((Action.TURN_LEFT, p))
+    for i, (act, pose) in enumerate(seq):
+        assert slam.track(
+            _frame(apartment.renderer.render(pose.T_world_cam(H)).rgb, i), act
+        ).tracking_ok
+    blank = np.zeros_like(apartment.renderer.render(start.T_world_cam(H)).rgb)
+    assert not slam.track(_frame(blank, len(seq)), Action.TURN_LEFT).tracking_ok
+    predicted = slam.pose
+    back = seq[1][1]
+    geo = slam.track(
+        _frame(apartment.renderer.render(back.T_world_cam(H)).rgb, len(seq) + 1), Action.TURN_LEFT
+    )
+    assert slam.stats.relocalisations == 0 and not geo.tracking_ok
+    # the pose stays the prediction (one more commanded turn), not the far-off view's
+    assert abs(math.degrees(wrap(slam.pose.yaw_rad - predicted.yaw_rad)) - 30.0) < 10.0
+
+
 def _textured(world: SimWorld, p: PlanarPose) -> bool:
     g = _gray(world.renderer.render(p.T_world_cam(H)).rgb, (320, 240))
     return len(OrbExtractor(FeatureConfig())(g)) > 300

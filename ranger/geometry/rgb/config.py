@@ -68,6 +68,12 @@ class MonocularSlamConfig:
         motion_gate_sigmas: a tracked pose further than this many prior sigmas from the
             commanded motion (beyond falling short, which a blocked move does) is not
             believed: the frame counts as lost and is relocalised.
+        reloc_drift_sigma: a relocalised pose must lie within motion_gate_sigmas of the
+            prediction, with this (forward m, left m, yaw rad) added in quadrature to the
+            prior and the uncertainty gathered while lost: the drift that a relocalisation
+            may legitimately take out. A wrong match otherwise throws the heading by tens
+            of degrees (scene 0 ep 1: 18 deg after four frames lost on a turn) and every
+            map cell seen afterwards lands in the wrong place.
         direct: the yaw of every turn from aligning its pictures (the prior the features
             refine, and the pose when they cannot be tracked).
         video_sigma / video_radius_px: frames without a command (a video) are predicted at
@@ -106,6 +112,7 @@ class MonocularSlamConfig:
     loop_radius_m: float = 3.0
     retrieval_candidates: int = 3
     motion_gate_sigmas: float = 3.0
+    reloc_drift_sigma: tuple[float, float, float] = (0.2, 0.2, math.radians(3.0))
     video_sigma: tuple[float, float, float] = (0.12, 0.06, math.radians(8.0))
     video_radius_px: float = 50.0
     features: FeatureConfig = field(default_factory=FeatureConfig)

@@ -101,7 +101,7 @@ class MotionModel:
         pred: PlanarPose,
         pose: PlanarPose,
         sigma: np.ndarray,
-        action: Action,
+        action: Action | None,
         k: float,
     ) -> bool:
         """Whether pose is within k sigmas (forward m, left m, yaw rad) of the prediction

@@ -203,7 +203,7 @@ class MonocularSlam:
             pred, sigma = self._direct_turn(action, prev, pred, sigma, g_depth)
             fit = self._track_active(feats, pred, sigma, prev, action, video)
             if fit is None:
-                fit = self._relocalise(feats, pred, g_depth)
+                fit = self._relocalise(feats, pred, g_depth, sigma, action)
                 if fit is not None:
                     self._relocs += 1
             if fit is None:
@@ -482,16 +482,33 @@ class MonocularSlam:
             return None
         return fit
 
-    def _relocalise(self, feats: Features, pred: PlanarPose, gray: np.ndarray) -> PoseFit | None:
-        if not self._keyframes or len(feats) < self.config.min_inliers:
+    def _relocalise(
+        self,
+        feats: Features,
+        pred: PlanarPose,
+        gray: np.ndarray,
+        sigma: np.ndarray,
+        action: Action | None,
+    ) -> PoseFit | None:
+        """The first retrieved keyframe whose verified pose the prediction allows (its
+        sigmas widened by the uncertainty gathered while lost and the drift allowance).
+        Without a command (a video) the prediction is only constant velocity and does not
+        gate."""
+        cfg = self.config
+        if not self._keyframes or len(feats) < cfg.min_inliers:
             return None
+        gate = np.sqrt(sigma**2 + self._lost_var + np.asarray(cfg.reloc_drift_sigma) ** 2)
         desc = global_descriptor(gray)
         for kf in self._candidates(desc, None, set()):
             fit = self._verify(kf, feats, pred)
-            if fit is not None:
-                self._active = kf
-                self._last_match_frac = fit.inlier_count / max(len(kf.features), 1)
-                return fit
+            if fit is None or (
+                action is not None
+                and not cfg.motion.plausible(pred, fit.pose, gate, action, cfg.motion_gate_sigmas)
+            ):
+                continue
+            self._active = kf
+            self._last_match_frac = fit.inlier_count / max(len(kf.features), 1)
+            return fit
         return None
 
     def _close_loop(self, kf: Keyframe) -> bool:
