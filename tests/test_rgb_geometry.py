@@ -56,10 +56,12 @@ def _gray(rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 def test_relative_pose_from_rendered_pairs(apartment: SimWorld) -> None:
     """A forward step with drift and a turn, fitted from ORB matches with depth, against the
-    rendered truth; the prior is the commanded action, off by the actuation noise."""
+    rendered truth; the prior is the commanded action, off by the actuation noise. The
+    prior's sigmas are wider than the tracker's (which stay near the actuation's, see
+    MotionModel): this measures what the images recover, with the true depth."""
     K = apartment.renderer.intrinsics.scaled(320, 240).K
     orb = OrbExtractor(FeatureConfig())
-    motion = MotionModel()
+    motion = MotionModel(sigma_forward_m=0.05, sigma_lateral_m=0.03, sigma_turn_translation_m=0.015)
     errs_t: list[float] = []
     errs_yaw: list[float] = []
     ratios: list[float] = []
