@@ -210,28 +210,34 @@ def _frame(rgb: np.ndarray, i: int) -> Frame:
     return Frame(rgb, float(i), i)
 
 
-def test_relocalisation_after_a_blank_frame(apartment: SimWorld) -> None:
-    """Turning on the spot, a black frame (tracking lost), then a view the active keyframe
-    does not share but an older one does: found by retrieval and verified."""
-    start = next(p for p in _starts(apartment, 6) if _textured(apartment, p))
-    slam = MonocularSlam(apartment.renderer.intrinsics, H)
-    poses = [start]
-    # a step forward first gives the keyframe features a depth to verify against
+def _turned_away(
+    world: SimWorld, blank_action: Action | None
+) -> tuple[MonocularSlam, PlanarPose, PlanarPose, int]:
+    """A step forward (it gives the keyframe's features a depth to verify against), three
+    30 deg turns on the spot, then a black frame (tracking lost) after blank_action.
+    Returns the SLAM, the start, the pose after the step and the next frame index."""
+    start = next(p for p in _starts(world, 6) if _textured(world, p))
+    slam = MonocularSlam(world.renderer.intrinsics, H)
     seq = [(None, start), (Action.MOVE_FORWARD, start.moved(0.25, 0, 0))]
     p = seq[-1][1]
     for _ in range(3):
         p = p.moved(0, 0, math.radians(30))
         seq.append((Action.TURN_LEFT, p))
     for i, (act, pose) in enumerate(seq):
-        geo = slam.track(_frame(apartment.renderer.render(pose.T_world_cam(H)).rgb, i), act)
+        geo = slam.track(_frame(world.renderer.render(pose.T_world_cam(H)).rgb, i), act)
         assert geo.tracking_ok
-        poses.append(pose)
-    blank = np.zeros_like(apartment.renderer.render(start.T_world_cam(H)).rgb)
-    lost = slam.track(_frame(blank, len(seq)), None)
+    blank = np.zeros_like(world.renderer.render(start.T_world_cam(H)).rgb)
+    lost = slam.track(_frame(blank, len(seq)), blank_action)
     assert not lost.tracking_ok and slam.stats.lost_frames == 1
+    return slam, start, seq[1][1], len(seq) + 1
+
+
+def test_relocalisation_after_a_blank_frame(apartment: SimWorld) -> None:
+    """Turning on the spot, a black frame (tracking lost), then a view the active keyframe
+    does not share but an older one does: found by retrieval and verified."""
+    slam, start, back, i = _turned_away(apartment, None)
     # back to the view after the step (90 deg from where tracking thinks it looks)
-    back = seq[1][1]
-    geo = slam.track(_frame(apartment.renderer.render(back.T_world_cam(H)).rgb, len(seq) + 1), None)
+    geo = slam.track(_frame(apartment.renderer.render(back.T_world_cam(H)).rgb, i), None)
     assert geo.tracking_ok and slam.stats.relocalisations == 1
     est = Pose2D.from_T_world_cam(geo.T_world_cam)
     # the map frame is the first frame's: compare with the truth expressed in it
@@ -249,23 +255,10 @@ def test_a_relocalisation_the_commands_cannot_explain_is_not_believed(
     turn left twice more, and the view that verifies against an older keyframe lies 150
     deg from there. With a robot's commands that is not believed; the same view without
     a command (a video) relocalises (test above)."""
-    start = next(p for p in _starts(apartment, 6) if _textured(apartment, p))
-    slam = MonocularSlam(apartment.renderer.intrinsics, H)
-    seq = [(None, start), (Action.MOVE_FORWARD, start.moved(0.25, 0, 0))]
-    p = seq[-1][1]
-    for _ in range(3):
-        p = p.moved(0, 0, math.radians(30))
-        seq.append((Action.TURN_LEFT, p))
-    for i, (act, pose) in enumerate(seq):
-        assert slam.track(
-            _frame(apartment.renderer.render(pose.T_world_cam(H)).rgb, i), act
-        ).tracking_ok
-    blank = np.zeros_like(apartment.renderer.render(start.T_world_cam(H)).rgb)
-    assert not slam.track(_frame(blank, len(seq)), Action.TURN_LEFT).tracking_ok
+    slam, _, back, i = _turned_away(apartment, Action.TURN_LEFT)
     predicted = slam.pose
-    back = seq[1][1]
     geo = slam.track(
-        _frame(apartment.renderer.render(back.T_world_cam(H)).rgb, len(seq) + 1), Action.TURN_LEFT
+        _frame(apartment.renderer.render(back.T_world_cam(H)).rgb, i), Action.TURN_LEFT
     )
     assert slam.stats.relocalisations == 0 and not geo.tracking_ok
     # the pose stays the prediction (one more commanded turn), not the far-off view's
