@@ -105,7 +105,7 @@ class MotionModel:
         pred: PlanarPose,
         pose: PlanarPose,
         sigma: np.ndarray,
-        action: Action | None,
+        action: Action,
         k: float,
     ) -> bool:
         """Whether pose is within k sigmas (forward m, left m, yaw rad) of the prediction

@@ -405,12 +405,20 @@ class MonocularSlam:
             return None
         if self._lost_run > 0 and fit.inlier_count < cfg.attach_inlier_ratio * len(i):
             return None
-        if action is not None and not cfg.motion.plausible(
-            pred, fit.pose, sigma, action, cfg.motion_gate_sigmas
-        ):
+        if not self._commanded_allows(pred, fit.pose, sigma, action):
             return None
         self._last_match_frac = fit.inlier_count / max(len(kf.features), 1)
         return fit
+
+    def _commanded_allows(
+        self, pred: PlanarPose, pose: PlanarPose, sigma: np.ndarray, action: Action | None
+    ) -> bool:
+        """Whether pose lies within motion_gate_sigmas of the prediction for action; without
+        a command (a video) there is nothing to gate against."""
+        cfg = self.config
+        return action is None or cfg.motion.plausible(
+            pred, pose, sigma, action, cfg.motion_gate_sigmas
+        )
 
     def _needs_keyframe(self, fit: PoseFit | None, tracking_ok: bool, n_features: int) -> bool:
         cfg = self.config
@@ -501,10 +509,7 @@ class MonocularSlam:
         desc = global_descriptor(gray)
         for kf in self._candidates(desc, None, set()):
             fit = self._verify(kf, feats, pred)
-            if fit is None or (
-                action is not None
-                and not cfg.motion.plausible(pred, fit.pose, gate, action, cfg.motion_gate_sigmas)
-            ):
+            if fit is None or not self._commanded_allows(pred, fit.pose, gate, action):
                 continue
             self._active = kf
             self._last_match_frac = fit.inlier_count / max(len(kf.features), 1)
