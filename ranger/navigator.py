@@ -28,7 +28,9 @@ from ranger.mapping.floor_scan import FloorScanConfig, floor_scan
 from ranger.mapping.grids import GridConfig, OccupancyGrids
 from ranger.mapping.ground_contact import (
     GroundContactConfig,
+    SeenFoot,
     find_floor_contact,
+    foot_ahead,
     stand_on_floor,
 )
 from ranger.mapping.object_map import (
@@ -326,8 +328,8 @@ class Navigator:
         self._goal_text: str | None = None
         self._value: ValueMap | None = None
         self._blocked_in_row = 0
-        #: per object detected in the last frame: where its floor contact was seen (m)
-        self._feet: dict[int, float | None] = {}
+        #: floor contacts seen in the last few steps (the arrival check goes by them)
+        self._feet: list[SeenFoot] = []
         self._closing_steps = 0
         self._close_key: str | None = None
         self._close_rounds = 0
@@ -503,7 +505,7 @@ class Navigator:
                 if floor is None
                 else find_floor_contact(m, self.intrinsics, T_world_cam, floor, contact)
             )
-            foot_m = None if foot is None else foot.range_m
+            foot_xy = None if foot is None else foot.xy_m
             if point_map is not None:
                 ms = mask_on_grid(m, point_map, self.intrinsics) & trusted
                 if band is not None and ms.sum() >= 3:
@@ -512,14 +514,14 @@ class Navigator:
                     ms &= np.abs(z - med) <= max(0.25, band * med)
                 if ms.sum() >= 3:
                     pts = point_map.world_points(T_world_cam, ms)
-                    obs.append(ObjectObservation(d.label, d.score, pts, f, None, foot_m))
+                    obs.append(ObjectObservation(d.label, d.score, pts, f, None, foot_xy))
                     continue
             if foot is None or floor is None:
                 continue
             stride = point_map.stride if point_map is not None else contact.stride_px
             slab = stand_on_floor(m, foot, stride, self.intrinsics, T_world_cam, floor)
             if slab is not None:
-                obs.append(ObjectObservation(d.label, d.score, slab, f, foot.range_m, foot_m))
+                obs.append(ObjectObservation(d.label, d.score, slab, f, foot.range_m, foot_xy))
         return obs
 
     def _perceive(self, frame: Frame, geo: GeometryEstimate) -> None:
@@ -527,7 +529,12 @@ class Navigator:
         dets = self.detector.detect(frame, prompt)
         obs = self._observations(frame, dets, geo.point_map, geo.T_world_cam, geo.floor_z_m)
         ids = self.objects.update(obs, self.steps)
-        self._feet = {i: o.foot_range_m for i, o in zip(ids, obs, strict=True) if i >= 0}
+        keep = self.steps - self.config.contact.foot_memory_steps
+        self._feet = [f for f in self._feet if f.step > keep] + [
+            SeenFoot(i, o.label, o.foot_xy_m, self.steps)
+            for i, o in zip(ids, obs, strict=True)
+            if i >= 0 and o.foot_xy_m is not None
+        ]
         in_view = self._objects_in_view(geo)
         h, w = frame.rgb.shape[:2]
         vouched = objects_under_boxes(
@@ -999,8 +1006,9 @@ class Navigator:
         level, a foot closer than ~1.4 m is below the image. So: look down; if the foot is
         farther than close_in_m, look up and step forward the steps that distance takes
         (level, where tracking sees the steps), unless the body would touch a mapped
-        obstacle one step ahead; then look again (max_close_rounds looks per target).
-        None: stop here."""
+        obstacle one step ahead; then look again (max_close_rounds looks per target). The
+        foot is the latest seen ahead of the target or of its label (foot_ahead). None:
+        stop here."""
         c = self.config.contact
         if key != self._close_key:
             self._close_key, self._close_rounds, self._closing_steps = key, 0, 0
@@ -1021,7 +1029,7 @@ class Navigator:
                 return None
             self._close_rounds += 1
             return Action.LOOK_DOWN
-        foot = self._feet.get(o.id)
+        foot = foot_ahead(self._feet, pose.x_m, pose.y_m, pose.yaw_rad, o.id, o.label, c)
         if foot is not None and foot > c.close_in_m:
             self._closing_steps = math.ceil((foot - c.close_in_m) / c.forward_step_m)
             return Action.LOOK_UP

@@ -10,7 +10,9 @@ import pytest
 from ranger.camera import CameraIntrinsics, T_world_cam_from_agent
 from ranger.mapping.ground_contact import (
     GroundContactConfig,
+    SeenFoot,
     find_floor_contact,
+    foot_ahead,
     stand_on_floor,
 )
 from ranger.mapping.object_map import ObjectMap, ObjectObservation
@@ -58,6 +60,9 @@ def test_an_object_on_the_floor_is_placed_at_its_contact(dist_m: float, yaw_deg:
     assert slab[:, 2].min() >= 0.0
     assert abs(slab[:, 2].max() - 0.8) < 0.08
     assert abs(g.range_m - math.hypot(foot[0], foot[1])) < 0.05
+    # where it was seen: on the face's foot, at the range reported
+    assert abs(g.xy_m[0] - dist_m) < 0.03 * dist_m and abs(g.xy_m[1]) <= 0.3
+    assert math.hypot(*g.xy_m) == pytest.approx(g.range_m)
 
 
 def test_contact_that_is_not_seen_gives_nothing() -> None:
@@ -118,3 +123,31 @@ def test_nearer_stand_ins_replace_farther_ones() -> None:
     (c,) = m.update([ObjectObservation("chair", 0.8, _slab(4.1, 2), _feat(), 4.0)], 2)
     assert c == a and o.contact_range_m == 2.0
     assert abs(float(o.points[:, 0].mean()) - 3.9) < 0.01
+
+
+def test_the_arrival_check_goes_by_the_latest_foot_seen_ahead() -> None:
+    """Regression: arrived by the map, the robot looked down at its target and stopped when
+    that object's own foot was not in the picture, a step or two short (3 of the 5 stops a
+    step short in 80 rgb episodes): the look down missed it (a bed seen 1.65 m off two
+    steps before), or saw it where the map did not put it, so that it went to a new object
+    (a sofa, a bed). The foot is the latest seen ahead, of the target or of its label."""
+    c = GroundContactConfig(enabled=True)
+
+    def at(step: int, oid: int, label: str, x: float, y: float) -> SeenFoot:
+        return SeenFoot(oid, label, (x, y), step)
+
+    def ahead(feet: list[SeenFoot]) -> float | None:
+        return foot_ahead(feet, 0.0, 0.0, 0.0, 2, "bed", c)  # at the origin facing +x
+
+    assert ahead([]) is None
+    # seen two steps ago, not in the latest picture: its distance from here
+    assert ahead([at(15, 2, "bed", 1.2, 0.1)]) == pytest.approx(math.hypot(1.2, 0.1))
+    # the latest picture wins; the same label counts as the target
+    assert ahead([at(15, 2, "bed", 1.2, 0.0), at(17, 9, "bed", 1.4, 0.0)]) == pytest.approx(1.4)
+    # in one picture the target's own foot is preferred, then the nearest
+    assert ahead([at(17, 9, "bed", 1.0, 0.0), at(17, 2, "bed", 1.3, 0.0)]) == pytest.approx(1.3)
+    assert ahead([at(17, 9, "bed", 1.6, 0.0), at(17, 8, "bed", 1.1, 0.0)]) == pytest.approx(1.1)
+    # other labels, feet behind or beside the robot, and far ones are not the target's
+    assert ahead([at(17, 5, "chair", 1.0, 0.0)]) is None
+    assert ahead([at(17, 2, "bed", -1.0, 0.0), at(17, 2, "bed", 1.0, 1.0)]) is None
+    assert ahead([at(17, 2, "bed", c.max_range_m + 0.5, 0.0)]) is None

@@ -16,6 +16,8 @@ estimates are refused beyond max_range_m and nearer views supersede farther ones
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +36,9 @@ class GroundContactConfig:
     close_in_m / forward_step_m / max_close_rounds: a robot that reached an object by the
     map looks down at it and, when it sees its floor contact farther than close_in_m, steps
     forward (forward_step_m a step) until it is about that far; at most max_close_rounds
-    looks per target."""
+    looks per target; foot_memory_steps / foot_bearing_rad: the contact it goes by is the
+    latest one seen in the last foot_memory_steps steps within foot_bearing_rad of its
+    heading, of the target or of anything detected with the target's label."""
 
     enabled: bool = False
     min_range_m: float = 0.3
@@ -45,15 +49,30 @@ class GroundContactConfig:
     close_in_m: float = 0.9
     forward_step_m: float = 0.25
     max_close_rounds: int = 2
+    foot_memory_steps: int = 8
+    foot_bearing_rad: float = math.radians(35.0)
 
 
 @dataclass(frozen=True)
 class FloorContact:
     """Where a detection's mask meets the floor: horizontal range (meters) from the camera,
-    and the contact's depth along the optical axis (meters), at which its slab stands."""
+    the contact's depth along the optical axis (meters), at which its slab stands, and its
+    world (x, y) in meters."""
 
     range_m: float
     depth_m: float
+    xy_m: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class SeenFoot:
+    """A floor contact seen at a step: world (x, y) in meters, the detection's label and the
+    mapped object it went to."""
+
+    object_id: int
+    label: str
+    xy_m: tuple[float, float]
+    step: int
 
 
 def find_floor_contact(
@@ -95,7 +114,40 @@ def find_floor_contact(
     range_m = float(depth_m * np.hypot(ray_w[0], ray_w[1]))
     if not config.min_range_m <= range_m <= config.max_range_m:
         return None
-    return FloorContact(range_m, depth_m)
+    x, y = T_world_cam[:2, 3] + depth_m * ray_w[:2]
+    return FloorContact(range_m, depth_m, (float(x), float(y)))
+
+
+def foot_ahead(
+    feet: Sequence[SeenFoot],
+    x_m: float,
+    y_m: float,
+    yaw_rad: float,
+    object_id: int,
+    label: str,
+    config: GroundContactConfig,
+) -> float | None:
+    """Horizontal range (meters) from (x_m, y_m) to the target's floor contact: the latest
+    seen, within foot_bearing_rad of yaw_rad and max_range_m, of object_id or of a detection
+    labelled label (the nearest of those); None when there is none.
+
+    Depth and pose error can map the object away from where it is seen, so that a look at it
+    from near by starts another object; and the look down may miss it, after its foot was
+    seen a step or two before. feet should hold the last foot_memory_steps steps."""
+    best: tuple[int, int, float] | None = None
+    for f in feet:
+        if f.object_id != object_id and f.label != label:
+            continue
+        dx, dy = f.xy_m[0] - x_m, f.xy_m[1] - y_m
+        r = math.hypot(dx, dy)
+        bearing = math.atan2(dy, dx) - yaw_rad
+        bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+        if r > config.max_range_m or abs(bearing) > config.foot_bearing_rad:
+            continue
+        key = (f.step, int(f.object_id == object_id), -r)
+        if best is None or key > best:
+            best = key
+    return None if best is None else -best[2]
 
 
 def stand_on_floor(

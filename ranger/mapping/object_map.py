@@ -48,15 +48,15 @@ class ObjectMapConfig:
 class ObjectObservation:
     """One detection lifted to 3D: world points (meters), feature, label and score;
     contact_range_m: set when the points are a ground-contact stand-in placed at this
-    horizontal range (meters), None when they come from depth; foot_range_m: where the
-    detection's floor contact was seen (meters from the camera), whatever placed it."""
+    horizontal range (meters), None when they come from depth; foot_xy_m: where the
+    detection's floor contact was seen (world x, y in meters), whatever placed it."""
 
     label: str
     score: float
     points_world: np.ndarray
     feature: np.ndarray
     contact_range_m: float | None = None
-    foot_range_m: float | None = None
+    foot_xy_m: tuple[float, float] | None = None
 
 
 @dataclass(eq=False)
