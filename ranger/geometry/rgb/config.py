@@ -59,9 +59,10 @@ class MonocularSlamConfig:
             forward move that tracking followed (blocked below the tolerance, or below the
             ratio times the difference before the shift): against a near obstacle the
             tracked features are mostly far away, a step barely moves them, and the motion
-            prior walks the pose on. Over 16 runs of 8 episodes (864 forward moves), 49
-            blocked moves were tracked as a step; the real steps gave at least 2.5 (5%:
-            5.5) and a ratio of at least 0.53, and 36 of the 49 fall below either bound.
+            prior walks the pose on. In 8 bump-heavy episodes, traced before and after
+            (864 forward moves), 49 blocked moves were tracked as a step; the real steps
+            gave at least 2.5 (5%: 5.5) and a ratio of at least 0.53, and 36 of the 49 fall
+            below either bound.
         refine_sources: re-fit each plane-sweep pair's relative heading and baseline
             direction on the matches between the two views.
         confirm_depth / confirm_tolerance: only depths that agree with the active
