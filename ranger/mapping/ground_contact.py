@@ -135,14 +135,15 @@ def foot_ahead(
     from near by starts another object; and the look down may miss it, after its foot was
     seen a step or two before. feet should hold the last foot_memory_steps steps."""
     best: tuple[int, int, float] | None = None
+    hx, hy = math.cos(yaw_rad), math.sin(yaw_rad)
+    min_cos = math.cos(config.foot_bearing_rad)
     for f in feet:
         if f.object_id != object_id and f.label != label:
             continue
         dx, dy = f.xy_m[0] - x_m, f.xy_m[1] - y_m
         r = math.hypot(dx, dy)
-        bearing = math.atan2(dy, dx) - yaw_rad
-        bearing = math.atan2(math.sin(bearing), math.cos(bearing))
-        if r > config.max_range_m or abs(bearing) > config.foot_bearing_rad:
+        # within foot_bearing_rad of the heading: the cosine of the angle to it is larger
+        if r > config.max_range_m or dx * hx + dy * hy < r * min_cos:
             continue
         key = (f.step, int(f.object_id == object_id), -r)
         if best is None or key > best:
