@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 
@@ -79,19 +80,45 @@ def test_same_label_far_apart_stays_separate_and_labels_fuse_by_count() -> None:
         0,
     )
     assert len(m) == 2
-    # a confusion on the first chair (a related feature, cosine 0.6) merges by geometry; the
-    # majority label wins, the feature moves by its count weight
-    sofa = np.zeros(8, dtype=np.float32)
-    sofa[:2] = (0.6, 0.8)
-    m.update([ObjectObservation("sofa", 0.5, a, sofa)], 1)
+    # the detector calls the first chair a sofa: the feature comes from the pixels (a view
+    # with some background, cosine 0.9), so it merges; the majority label wins, the feature
+    # moves by its count weight
+    view = np.zeros(8, dtype=np.float32)
+    view[:2] = (0.9, np.sqrt(1 - 0.81))
+    m.update([ObjectObservation("sofa", 0.5, a, view)], 1)
     m.update([ObjectObservation("chair", 0.7, a, _feat(0))], 2)
     o = m.get(0)
     assert o is not None and o.label == "chair" and o.n_detections == 3
     assert np.isclose(np.linalg.norm(o.feature), 1.0)
     assert o.feature[0] > o.feature[1] > 0
-    # an unrelated feature (cosine 0) on the same points does not merge: s = 0.5 < tau
+    # an unrelated feature (cosine 0) on the same points does not merge
     m.update([ObjectObservation("lamp", 0.5, a, _feat(2))], 3)
     assert len(m) == 3
+
+
+def test_neighbours_with_touching_clouds_stay_apart() -> None:
+    """Regression: a nightstand against a bed (MiniLM cosine 0.60, clouds touching: overlap
+    near 1 at the RGB presets' 0.25 m overlap voxels) scored 0.8 and merged; the fused
+    feature then matched "nightstand" as often as "bed", and the robot, standing at the bed,
+    dropped it as the goal and explored for 60 steps. Features less alike than min_visual
+    never associate."""
+    cfg = get_preset("rgb").navigator.objects
+    m = ObjectMap(cfg)
+    bed = _box_points((0, 0, 0), (2.0, 1.6, 0.5))
+    stand = _box_points((1.95, 0, 0), (2.35, 0.4, 0.55), 100, seed=1)
+    assert geometric_overlap(stand, bed, m.config.overlap_voxel_m) > 0.5
+    f_stand = np.zeros(8, dtype=np.float32)
+    f_stand[:2] = (0.6, 0.8)
+    assert float(f_stand @ _feat(0)) < m.config.min_visual
+    ids = m.update([ObjectObservation("bed", 0.9, bed, _feat(0))], 0)
+    ids += m.update([ObjectObservation("nightstand", 0.9, stand, f_stand)], 1)
+    assert ids == [0, 1]
+    bed_obj = m.get(0)
+    assert bed_obj is not None and np.allclose(bed_obj.feature, _feat(0))
+    # with the gate off, the overlap alone merges them (what the default used to do)
+    loose = ObjectMap(replace(cfg, min_visual=-1.0))
+    loose.update([ObjectObservation("bed", 0.9, bed, _feat(0))], 0)
+    assert loose.update([ObjectObservation("nightstand", 0.9, stand, f_stand)], 1) == [0]
 
 
 def test_different_labels_without_overlap_make_new_objects() -> None:

@@ -3,8 +3,8 @@
 A detection j is compared with each mapped object i by
     s(i, j) = w_vis * S_vis + w_geo * S_geo
 with S_vis the cosine similarity of their features and S_geo the geometric overlap of their
-point clouds (voxel overlap, see `geometric_overlap`). Below tau the detection founds a new
-object; otherwise it is merged into the best match: points are concatenated and voxel
+point clouds (voxel overlap, see `geometric_overlap`). Below tau, or with S_vis below
+min_visual whatever the overlap, the detection founds a new object; otherwise it is merged into the best match: points are concatenated and voxel
 down-sampled, the feature becomes the mean weighted by detection count, the confidence is
 the max over observations and the label the most frequent one.
 
@@ -30,9 +30,16 @@ from ranger.perception.base import Detection, normalize
 @dataclass(frozen=True)
 class ObjectMapConfig:
     """Defaults: equal weights, tau 0.55 (same label + any overlap merges; same label far
-    apart or different labels with little overlap do not), 5 cm storage voxels, 10 cm
+    apart does not), 5 cm storage voxels, 10 cm
     overlap voxels; contact_tolerance: a ground-contact stand-in overlaps within this
-    fraction of its range."""
+    fraction of its range; min_visual: features less alike than this never associate, however
+    much the points overlap. Two objects side by side (a toilet against a bathtub, a
+    nightstand against a bed) have touching clouds, so the overlap term alone cleared tau and
+    the merged feature stopped matching either. 0.75 suits the MiniLM space of the simulator
+    perception: over 486 merges in four rgb episodes, views of one label were >= 0.84 in 99%
+    of them, and neighbouring labels are 0.49-0.67 apart (bed / nightstand 0.60); a
+    detector's wrong label does not matter, since the feature comes from the pixels.
+    Another embedder needs its own value."""
 
     w_vis: float = 0.5
     w_geo: float = 0.5
@@ -42,6 +49,7 @@ class ObjectMapConfig:
     min_points: int = 8
     max_points: int = 4000
     contact_tolerance: float = 0.1
+    min_visual: float = 0.75
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,7 +164,8 @@ class ObjectMap:
         self._objects.pop(object_id, None)
 
     def similarity(self, obj: MappedObject, obs: ObjectObservation) -> float:
-        """s = w_vis * S_vis + w_geo * S_geo (0 when the boxes are more than 0.5 m apart)."""
+        """s = w_vis * S_vis + w_geo * S_geo (0 when the boxes are more than 0.5 m apart or
+        S_vis is below min_visual)."""
         c = self.config
         # a stand-in is only as good as its range: it overlaps within a tolerance of it
         ranges = [r for r in (obj.contact_range_m, obs.contact_range_m) if r is not None]
@@ -166,6 +175,8 @@ class ObjectMap:
         if (plo > hi + 0.5 + slack).any() or (phi < lo - 0.5 - slack).any():
             return 0.0
         s_vis = float(obj.feature @ obs.feature)
+        if s_vis < c.min_visual:
+            return 0.0
         s_geo = geometric_overlap(obj.points, obs.points_world, max(c.overlap_voxel_m, slack))
         return c.w_vis * s_vis + c.w_geo * s_geo
 
