@@ -32,7 +32,7 @@ from ranger.geometry.rgb.planar import MotionModel, PlanarPose, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseSolverConfig, fit_planar_pose
 from ranger.geometry.rgb.pose_graph import PoseGraph, PoseGraphConfig
 from ranger.geometry.rgb.scale import FloorScale, FloorScaleConfig, fit_floor_height
-from ranger.geometry.rgb.slam import MonocularSlam, MonocularSlamConfig
+from ranger.geometry.rgb.slam import MonocularSlam, MonocularSlamConfig, _unchanged_but_shifted
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.planning.fmm import Pose2D
 from ranger.presets import Preset, build_robot_navigator, build_sim_navigator, get_preset
@@ -301,6 +301,46 @@ def test_a_blocked_move_is_detected_when_tracking_fails(apartment: SimWorld) -> 
     assert not moved and np.allclose(xyz, [0, 0, H], atol=1e-6)
     moved, xyz = run(p.moved(0.25, 0.0, 0.0))  # a real step: the prior walks on
     assert moved and xyz[0] > 0.2
+
+
+def test_a_tracked_step_that_only_shifted_the_picture_was_blocked() -> None:
+    """Regression: in scene 5 ep 0 the robot's side caught a bookshelf while it headed for
+    a chair 1.5 m ahead. Tracking followed the blocked moves as steps of 0.17-0.18 m (the
+    features it tracked were far away, where a step barely moves them, so the motion prior
+    walked the pose on); the robot believed itself at the chair and stopped 0.4 m short.
+    The same commands and actuation noise, replayed: each blocked move is seen as one."""
+    world = SimWorld(generate_scene(SceneConfig(seed=5)), SimConfig(camera=CameraConfig(640, 480)))
+    ep = generate_episodes(world, SceneRef(seed=5), 5, 0)[0]
+    env = SimEnv(world, seed=500)
+    slam = MonocularSlam(env.intrinsics, env.camera_height_m)
+    slam.track(env.reset(AgentState(ep.start_x_m, ep.start_y_m, ep.start_yaw_rad)), None)
+    L, R, F = Action.TURN_LEFT, Action.TURN_RIGHT, Action.MOVE_FORWARD
+    blocked = 0
+    for a in [L] * 6 + [F, F, R, F, F, F, F]:
+        s0, p0 = env.privileged.state, slam.pose
+        env.act(a)
+        geo = slam.track(env.observe(), a)
+        s1 = env.privileged.state
+        true_m = math.hypot(s1.x_m - s0.x_m, s1.y_m - s0.y_m)
+        est_m = math.hypot(slam.pose.x_m - p0.x_m, slam.pose.y_m - p0.y_m)
+        if a == F and true_m < 0.01:
+            blocked += 1
+            assert not geo.moved and est_m < 0.01, (blocked, est_m)
+        elif a == F:
+            assert geo.moved and abs(est_m - true_m) < 0.05
+    assert blocked == 3 and slam.stats.lost_frames <= 1  # the blocked ones were tracked
+
+
+def test_a_turn_shifts_the_picture_and_a_step_magnifies_it(apartment: SimWorld) -> None:
+    """The blocked-move test: a sub-pixel shift (a bump's turn) is undone, a 5% zoom (a
+    step towards a wall 5 m off) is not, on a view textured enough that resampling alone
+    leaves a few grey levels."""
+    p = next(q for q in _starts(apartment, 6) if _textured(apartment, q))
+    a = _gray(apartment.renderer.render(p.T_world_cam(H)).rgb, (160, 120)).astype(np.float32)
+    shift = cv2.warpAffine(a, np.float32([[1, 0, 1.6], [0, 1, 0.3]]), (160, 120))
+    zoom = cv2.warpAffine(a, cv2.getRotationMatrix2D((80, 60), 0.0, 1.05), (160, 120))
+    assert _unchanged_but_shifted(a, shift, 0.0, 0.4)
+    assert not _unchanged_but_shifted(a, zoom, 2.0, 0.4)
 
 
 def test_ate_agrees_with_evo() -> None:

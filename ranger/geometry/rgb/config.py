@@ -55,6 +55,14 @@ class MonocularSlamConfig:
             against the wall the robot ran into, and walking the pose on by a step each
             bump moved the map's walls away from the real ones. In scene 4 ep 0 the blocked
             moves gave 0.9 (median; 95%: 3.5), the real ones at least 2.1 (5%: 4.1).
+        tracked_blocked_tolerance / tracked_blocked_ratio: the same test, stricter, for a
+            forward move that tracking followed (blocked below the tolerance, or below the
+            ratio times the difference before the shift): against a near obstacle the
+            tracked features are mostly far away, a step barely moves them, and the motion
+            prior walks the pose on. In 8 bump-heavy episodes, traced before and after
+            (864 forward moves), 49 blocked moves were tracked as a step; the real steps
+            gave at least 2.5 (5%: 5.5) and a ratio of at least 0.53, and 36 of the 49 fall
+            below either bound.
         refine_sources: re-fit each plane-sweep pair's relative heading and baseline
             direction on the matches between the two views.
         confirm_depth / confirm_tolerance: only depths that agree with the active
@@ -96,6 +104,8 @@ class MonocularSlamConfig:
     min_depth_matches: int = 30
     static_tolerance: float = 1.5
     lost_blocked_tolerance: float = 2.5
+    tracked_blocked_tolerance: float = 2.0
+    tracked_blocked_ratio: float = 0.4
     floor_snap: float = 0.2
     confirm_depth: bool = True
     refine_sources: bool = True

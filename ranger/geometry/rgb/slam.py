@@ -62,11 +62,15 @@ def _unchanged(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
     return float(np.abs(a - b).mean()) < tolerance
 
 
-def _unchanged_but_shifted(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
+def _unchanged_but_shifted(
+    a: np.ndarray, b: np.ndarray, tolerance: float, ratio: float = 0.0
+) -> bool:
     """Whether grey image b (float32, 0-255) is image a shifted by a few pixels: the mean
     absolute difference after undoing the shift that phase correlation finds (border
-    cropped) is below tolerance grey levels. A small turn shifts the picture; a step
-    forward also magnifies it, which no shift undoes."""
+    cropped) is below tolerance grey levels, or below ratio times the difference before.
+    A small turn shifts the picture; a step forward also magnifies it, which no shift
+    undoes. (The ratio keeps a strongly textured view, whose resampling alone leaves a few
+    grey levels, from passing for a step.)"""
     (dx, dy), _ = cv2.phaseCorrelate(a, b)
     h, w = a.shape
     mx, my = int(abs(dx)) + 2, int(abs(dy)) + 2
@@ -74,7 +78,8 @@ def _unchanged_but_shifted(a: np.ndarray, b: np.ndarray, tolerance: float) -> bo
         return False
     shift = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]], dtype=np.float32)
     shifted = cv2.warpAffine(a, shift, (w, h))
-    return float(np.abs(shifted - b)[my:-my, mx:-mx].mean()) < tolerance
+    after = float(np.abs(shifted - b)[my:-my, mx:-mx].mean())
+    return after < tolerance or after < ratio * float(np.abs(a - b)[my:-my, mx:-mx].mean())
 
 
 class MonocularSlam:
@@ -182,7 +187,7 @@ class MonocularSlam:
         else:
             pred, sigma = cfg.motion.predict(prev, None if first else action)
         tracking_ok = True
-        blocked_lost = False
+        blocked_move = False
         stay = PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad)  # a blocked move
         fit: PoseFit | None = None
         static = (
@@ -202,18 +207,23 @@ class MonocularSlam:
             # the pose, when they cannot be tracked)
             pred, sigma = self._direct_turn(action, prev, pred, sigma, g_depth)
             fit = self._track_active(feats, pred, sigma, prev, action, video)
+            relocalised = False
             if fit is None:
                 fit = self._relocalise(feats, pred, g_depth, sigma, action)
-                if fit is not None:
+                relocalised = fit is not None
+                if relocalised:
                     self._relocs += 1
             if fit is None:
                 tracking_ok = False
-                blocked_lost = (
-                    action == Action.MOVE_FORWARD
-                    and self._last_gray is not None
-                    and _unchanged_but_shifted(self._last_gray, g_depth, cfg.lost_blocked_tolerance)
-                )
-                pose = stay if blocked_lost else pred
+                blocked_move = self._only_shifted(action, g_depth, cfg.lost_blocked_tolerance)
+                pose = stay if blocked_move else pred
+            elif not relocalised and self._only_shifted(
+                action, g_depth, cfg.tracked_blocked_tolerance, cfg.tracked_blocked_ratio
+            ):
+                # tracked, but the picture only shifted: blocked (with the fit's heading, as
+                # a bump turns the robot a little)
+                blocked_move = True
+                pose = PlanarPose(prev.x_m, prev.y_m, fit.pose.yaw_rad, fit.pose.pitch_rad)
             else:
                 pose = fit.pose
         if tracking_ok:
@@ -225,7 +235,7 @@ class MonocularSlam:
             # well have been blocked (half a step either way)
             blocked = (
                 cfg.motion.forward_m / 2
-                if action == Action.MOVE_FORWARD and not blocked_lost
+                if action == Action.MOVE_FORWARD and not blocked_move
                 else 0.0
             )
             self._lost_var = self._lost_var + sigma**2 + np.array([blocked**2, 0.0, 0.0])
@@ -280,11 +290,21 @@ class MonocularSlam:
                     confirmed if confirmed is not None else False, conf, np.minimum(conf, cap)
                 )
             point_map = PointMap(pts.astype(np.float32), conf.astype(np.float32), self._stride)
-        moved = not (static or blocked_lost)
+        moved = not (static or blocked_move)
         if action == Action.MOVE_FORWARD and cfg.visual_correction and tracking_ok and not first:
             moved = moved and math.hypot(pose.x_m - prev.x_m, pose.y_m - prev.y_m) > 0.1
         return GeometryEstimate(
             frame.index, T_world_cam, new_kf, point_map, 0.0, tracking_ok, moved
+        )
+
+    def _only_shifted(
+        self, action: Action | None, gray: np.ndarray, tolerance: float, ratio: float = 0.0
+    ) -> bool:
+        """Whether a forward move left the picture merely shifted (it was blocked)."""
+        return (
+            action == Action.MOVE_FORWARD
+            and self._last_gray is not None
+            and _unchanged_but_shifted(self._last_gray, gray, tolerance, ratio)
         )
 
     def _direct_turn(
