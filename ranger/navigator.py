@@ -29,6 +29,7 @@ from ranger.mapping.grids import GridConfig, OccupancyGrids
 from ranger.mapping.ground_contact import (
     GroundContactConfig,
     SeenFoot,
+    depth_contradicts_contact,
     find_floor_contact,
     foot_ahead,
     stand_on_floor,
@@ -390,10 +391,12 @@ class Navigator:
             )
         pose = Pose2D.from_T_world_cam(geo.T_world_cam)
         self.grids.integrate(geo)
+        floor_px = None
         if self.floor is not None and self.config.floor_scan.enabled and geo.tracking_ok:
             # a lost frame's pose is only a prediction: its scan would draw walls askew
+            floor_px = self.floor.segment_floor(frame)
             scan = floor_scan(
-                self.floor.segment_floor(frame),
+                floor_px,
                 self.intrinsics,
                 geo.T_world_cam,
                 geo.floor_z_m,
@@ -417,7 +420,7 @@ class Navigator:
             ):
                 self._merge(prior, T)
         if geo.is_keyframe or self.config.settings.perceive_every_frame:
-            self._perceive(frame, geo)
+            self._perceive(frame, geo, floor_px)
         pc = self.config.place
         if (
             video
@@ -481,11 +484,14 @@ class Navigator:
         point_map: PointMap | None,
         T_world_cam: np.ndarray,
         floor_z_m: float | None = None,
+        floor_px: np.ndarray | None = None,
     ) -> list[ObjectObservation]:
         """Masks and region embeddings of detections, lifted to world points through the
         point map (frame may be smaller than the camera image: masks are resampled); with
         the floor's height known and the ground-contact prior on, a detection with too
-        little trusted depth is stood on the floor instead (mapping/ground_contact.py)."""
+        little trusted depth, or whose depth contradicts where it is seen standing on the
+        floor (floor_px: the frame's floor mask), is stood on the floor instead
+        (mapping/ground_contact.py)."""
         contact = self.config.contact
         floor = floor_z_m if contact.enabled else None
         if not dets or (point_map is None and floor is None):
@@ -512,7 +518,12 @@ class Navigator:
                     # window-matched depth bleeds across object edges: keep the object's layer
                     med = float(np.median(z[ms]))
                     ms &= np.abs(z - med) <= max(0.25, band * med)
-                if ms.sum() >= 3:
+                if ms.sum() >= 3 and not (
+                    foot is not None
+                    and depth_contradicts_contact(
+                        float(np.median(z[ms])), foot, m, floor_px, contact
+                    )
+                ):
                     pts = point_map.world_points(T_world_cam, ms)
                     obs.append(ObjectObservation(d.label, d.score, pts, f, None, foot_xy))
                     continue
@@ -524,10 +535,14 @@ class Navigator:
                 obs.append(ObjectObservation(d.label, d.score, slab, f, foot.range_m, foot_xy))
         return obs
 
-    def _perceive(self, frame: Frame, geo: GeometryEstimate) -> None:
+    def _perceive(
+        self, frame: Frame, geo: GeometryEstimate, floor_px: np.ndarray | None = None
+    ) -> None:
         prompt = self._prompt()
         dets = self.detector.detect(frame, prompt)
-        obs = self._observations(frame, dets, geo.point_map, geo.T_world_cam, geo.floor_z_m)
+        obs = self._observations(
+            frame, dets, geo.point_map, geo.T_world_cam, geo.floor_z_m, floor_px
+        )
         ids = self.objects.update(obs, self.steps)
         keep = self.steps - self.config.contact.foot_memory_steps
         self._feet = [f for f in self._feet if f.step > keep] + [

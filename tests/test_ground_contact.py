@@ -11,7 +11,9 @@ from ranger.camera import CameraIntrinsics, T_world_cam_from_agent
 from ranger.mapping.ground_contact import (
     GroundContactConfig,
     SeenFoot,
+    depth_contradicts_contact,
     find_floor_contact,
+    floor_below,
     foot_ahead,
     stand_on_floor,
 )
@@ -83,6 +85,48 @@ def test_a_scaled_mask_gives_the_same_contact() -> None:
     mask = _box_mask(T, 3.0, (-0.3, 0.3), (0.0, 0.8))  # at 320x240, camera at 640x480
     g = find_floor_contact(mask, big, T, 0.0, ON)
     assert g is not None and abs(g.range_m - 3.0) < 0.1
+
+
+def _floor_mask(T: np.ndarray, x_max_m: float, shape: tuple[int, int]) -> np.ndarray:
+    """Pixels (at shape) whose ray meets the floor z = 0 nearer than x = x_max_m."""
+    h, w = shape
+    v, u = np.mgrid[0:h, 0:w]
+    rays = np.stack(
+        [
+            ((u + 0.5) * INTR.width / w - INTR.cx) / INTR.fx,
+            ((v + 0.5) * INTR.height / h - INTR.cy) / INTR.fy,
+            np.ones(u.shape),
+        ],
+        -1,
+    )
+    d = rays @ T[:3, :3].T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -T[2, 3] / d[..., 2]
+    return (d[..., 2] < 0) & (T[0, 3] + t * d[..., 0] < x_max_m)
+
+
+def test_depth_far_nearer_than_a_seen_contact_is_refused() -> None:
+    """Regression: plane-sweep depth put a sofa 4.4 m away at 1 m (a few dozen confident
+    matches on a textureless face); its mask stood on floor seen right below it, so the
+    contact said 4.4 m. The robot walked up to the phantom and stopped 2.2 m short."""
+    T = T_world_cam_from_agent(0.0, 0.0, 0.0, 0.0, H_CAM)
+    mask = _box_mask(T, 4.4, (-0.8, 0.8), (0.0, 0.8))
+    g = find_floor_contact(mask, INTR, T, 0.0, ON)
+    assert g is not None and abs(g.depth_m - 4.4) < 0.2
+    floor = _floor_mask(T, 4.4, mask.shape) & ~mask
+    assert floor_below(mask, floor, ON)
+    # the floor mask may come at another resolution than the detection's
+    half = _floor_mask(T, 4.4, (120, 160))
+    assert floor_below(mask, half, ON)
+    assert depth_contradicts_contact(1.0, g, mask, floor, ON)
+    # depth that agrees, or reaches a little in front (a table top over its legs), stands
+    assert not depth_contradicts_contact(4.3, g, mask, floor, ON)
+    assert not depth_contradicts_contact(3.6, g, mask, floor, ON)
+    # no floor seen below the mask (something in front hides its foot), or no floor mask:
+    # the contact proves nothing, the depth stands
+    assert not floor_below(mask, np.zeros_like(floor), ON)
+    assert not depth_contradicts_contact(1.0, g, mask, np.zeros_like(floor), ON)
+    assert not depth_contradicts_contact(1.0, g, mask, None, ON)
 
 
 def _slab(x_m: float, seed: int = 0) -> np.ndarray:

@@ -12,6 +12,12 @@ The estimate is wrong when the mask's lowest pixel is not a floor contact: an ob
 off by the image's bottom edge (refused here), one occluded at its foot, or one standing on
 furniture (a monitor on a desk is placed too far). Its range error grows with distance, so
 estimates are refused beyond max_range_m and nearer views supersede farther ones.
+
+Where the floor is seen right below the mask, the contact is real, and it also checks the
+depth: an object cannot stand on the floor at 4 m with its points at 1 m. Plane-sweep
+depth on a textureless surface can match something else with confidence, and a sofa 4.4 m
+away was mapped 1 m from the robot, which walked up to the phantom and stopped there
+(`depth_contradicts_contact`).
 """
 
 from __future__ import annotations
@@ -38,7 +44,12 @@ class GroundContactConfig:
     forward (forward_step_m a step) until it is about that far; at most max_close_rounds
     looks per target; foot_memory_steps / foot_bearing_rad: the contact it goes by is the
     latest one seen in the last foot_memory_steps steps within foot_bearing_rad of its
-    heading, of the target or of anything detected with the target's label."""
+    heading, of the target or of anything detected with the target's label;
+    depth_contact_ratio / floor_below_frac: a mask with floor below it (at least half of
+    its lowest row's columns, within floor_below_frac of the image height) whose depth
+    median is under depth_contact_ratio of its contact's depth is placed by the contact
+    (the depth matched something else: overhangs such as a table top reach nowhere near
+    a third of the way in)."""
 
     enabled: bool = False
     min_range_m: float = 0.3
@@ -51,6 +62,8 @@ class GroundContactConfig:
     max_close_rounds: int = 2
     foot_memory_steps: int = 8
     foot_bearing_rad: float = math.radians(35.0)
+    depth_contact_ratio: float = 0.65
+    floor_below_frac: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -116,6 +129,41 @@ def find_floor_contact(
         return None
     x, y = T_world_cam[:2, 3] + depth_m * ray_w[:2]
     return FloorContact(range_m, depth_m, (float(x), float(y)))
+
+
+def floor_below(mask: np.ndarray, floor_mask: np.ndarray, config: GroundContactConfig) -> bool:
+    """Whether the floor is seen just below the mask's lowest row: in at least half of that
+    row's columns, within floor_below_frac of the image height under it (the two masks may
+    have different resolutions)."""
+    rows, cols = np.nonzero(mask)
+    if len(rows) == 0:
+        return False
+    fh, fw = floor_mask.shape
+    sy, sx = fh / mask.shape[0], fw / mask.shape[1]
+    bottom = int(rows.max())
+    cs = np.unique((cols[rows == bottom] * sx).astype(np.int64).clip(0, fw - 1))
+    r0 = int((bottom + 1) * sy)
+    r1 = min(fh, r0 + max(1, round(config.floor_below_frac * fh)))
+    if r0 >= fh:
+        return False
+    return bool(floor_mask[r0:r1, cs].any(axis=0).mean() >= 0.5)
+
+
+def depth_contradicts_contact(
+    depth_median_m: float,
+    contact: FloorContact,
+    mask: np.ndarray,
+    floor_mask: np.ndarray | None,
+    config: GroundContactConfig,
+) -> bool:
+    """True when the mask stands on floor that is seen below it and its depth median
+    (meters along the optical axis) is under depth_contact_ratio of its contact's depth:
+    the depth belongs to something else, and the contact places the object."""
+    return (
+        floor_mask is not None
+        and depth_median_m < config.depth_contact_ratio * contact.depth_m
+        and floor_below(mask, floor_mask, config)
+    )
 
 
 def foot_ahead(
