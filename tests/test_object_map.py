@@ -194,6 +194,23 @@ def test_an_object_cut_off_by_the_frame_is_not_in_view() -> None:
     assert objects_in_view([whole, wide], pm, np.eye(4), intr, min_inside=0.3) == {0, 2}
 
 
+def test_an_object_small_in_view_is_not_in_view() -> None:
+    """Regression: a bed across the room (under 2,000 pixels of a 640x480 view) was missed
+    by the detector four frames in a row, as detectors miss what is small, and the misses
+    rejected it as a false positive while the robot walked up to it. Objects whose points
+    span less than min_area_frac of the image are not counted as in view."""
+    pm, intr = _wall_view(3.0)
+    near = _slab(0, -0.3, 0.3, 1.0)  # 0.6 x 0.4 m at 1 m: 30% x 40% of the image
+    far = _slab(1, -0.3, 0.3, 2.5)  # the same at 2.5 m: about 1.3% of it
+    tiny = _slab(2, -0.1, 0.1, 2.5)  # a third as wide: 0.4%
+    assert objects_in_view([near, far, tiny], pm, np.eye(4), intr) == {0, 1}
+    assert objects_in_view([near, far, tiny], pm, np.eye(4), intr, min_area_frac=0.0) == {
+        0,
+        1,
+        2,
+    }
+
+
 def test_a_box_of_the_objects_label_vouches_for_it() -> None:
     """Regression: a detection whose points went to another fragment of the same bed (or to
     none, too little trusted depth) counted as a miss of every other bed in view."""

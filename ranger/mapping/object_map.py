@@ -319,12 +319,17 @@ def objects_in_view(
     max_range_m: float = 4.0,
     hidden_margin_m: float = 0.25,
     min_inside: float = 0.6,
+    min_area_frac: float = 0.01,
 ) -> set[int]:
     """Ids of the objects whose centre projects into the image (10% border excluded), in
     front within max_range_m, at least min_inside of whose points project into the image
     (a detector misses an object cut off by the frame, e.g. a bed seen from beside it: such
-    misses rejected true goals on arrival), and unoccluded: the depth seen at the centre's
-    pixel is not more than hidden_margin_m in front of the object's nearest point.
+    misses rejected true goals on arrival), whose points' projection spans at least
+    min_area_frac of the image (a detector often misses what is small in view: a bed across
+    the room, under 2,000 pixels of a 640x480 view, missed four frames in a row, was
+    rejected as a false positive while the robot walked up to it), and unoccluded: the
+    depth seen at the centre's pixel is not more than hidden_margin_m in front of the
+    object's nearest point.
     (Comparing with the centre instead let a wall between the robot and an object count as
     a view of it, so an object only a video showed was rejected for not being detected
     through the wall.)"""
@@ -344,7 +349,11 @@ def objects_in_view(
         ):
             continue
         pts = o.points @ R.T + t
-        if int(intr.in_image(pts).sum()) < min_inside * len(pts):
+        inside = intr.in_image(pts)
+        if int(inside.sum()) < max(1.0, min_inside * len(pts)):
+            continue
+        du, dv = np.ptp(intr.project(pts[inside]), axis=0)
+        if du * dv < min_area_frac * intr.width * intr.height:
             continue
         r, c = min(int(v / s), h - 1), min(int(u / s), w - 1)
         if point_map.confidence[r, c] >= CONFIDENCE_THRESHOLD:
