@@ -4,9 +4,10 @@ A detection j is compared with each mapped object i by
     s(i, j) = w_vis * S_vis + w_geo * S_geo
 with S_vis the cosine similarity of their features and S_geo the geometric overlap of their
 point clouds (voxel overlap, see `geometric_overlap`). Below tau, or with S_vis below
-min_visual whatever the overlap, the detection founds a new object; otherwise it is merged into the best match: points are concatenated and voxel
-down-sampled, the feature becomes the mean weighted by detection count, the confidence is
-the max over observations and the label the most frequent one.
+min_visual whatever the overlap, the detection founds a new object; otherwise it is merged
+into the best match: points are concatenated and voxel down-sampled, the feature becomes
+the mean weighted by detection count, the confidence is the max over observations and the
+label the most frequent one.
 
 Observations placed by their floor contact (mapping/ground_contact.py, no depth) are
 stand-ins: they associate within a tolerance that grows with their range, a depth-backed
@@ -30,16 +31,16 @@ from ranger.perception.base import Detection, normalize
 @dataclass(frozen=True)
 class ObjectMapConfig:
     """Defaults: equal weights, tau 0.55 (same label + any overlap merges; same label far
-    apart does not), 5 cm storage voxels, 10 cm
-    overlap voxels; contact_tolerance: a ground-contact stand-in overlaps within this
-    fraction of its range; min_visual: features less alike than this never associate, however
-    much the points overlap. Two objects side by side (a toilet against a bathtub, a
-    nightstand against a bed) have touching clouds, so the overlap term alone cleared tau and
-    the merged feature stopped matching either. 0.75 suits the MiniLM space of the simulator
-    perception: over 486 merges in four rgb episodes, views of one label were >= 0.84 in 99%
-    of them, and neighbouring labels are 0.49-0.67 apart (bed / nightstand 0.60); a
-    detector's wrong label does not matter, since the feature comes from the pixels.
-    Another embedder needs its own value."""
+    apart does not), 5 cm storage voxels, 10 cm overlap voxels; contact_tolerance: a
+    ground-contact stand-in overlaps within this fraction of its range; min_visual:
+    features less alike than this never associate, however much the points overlap. Two
+    objects side by side (a toilet against a bathtub, a nightstand against a bed) have
+    touching clouds, so the overlap term alone cleared tau and the merged feature stopped
+    matching either. 0.75 suits the MiniLM space of the simulator perception: over 486
+    merges in four rgb episodes, views of one label were >= 0.84 in 99% of them, and
+    neighbouring labels are 0.49-0.67 apart (bed / nightstand 0.60); a detector's wrong
+    label does not matter, since the feature comes from the pixels. Another embedder needs
+    its own value."""
 
     w_vis: float = 0.5
     w_geo: float = 0.5
