@@ -24,15 +24,17 @@ H_CAM = 0.88
 ON = GroundContactConfig(enabled=True)
 
 
+def _world_rays(T: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(h, w, 3) world directions of the camera's pixel rays at resolution shape = (h, w)."""
+    h, w = shape
+    return INTR.scaled(w, h).pixel_rays().reshape(h, w, 3) @ T[:3, :3].T
+
+
 def _box_mask(
     T: np.ndarray, x_m: float, y: tuple[float, float], z: tuple[float, float]
 ) -> np.ndarray:
     """Pixels whose ray meets the face x = x_m of a box spanning y and z (world, meters)."""
-    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width]
-    rays = np.stack(
-        [(u + 0.5 - INTR.cx) / INTR.fx, (v + 0.5 - INTR.cy) / INTR.fy, np.ones(u.shape)], -1
-    )
-    d = rays @ T[:3, :3].T
+    d = _world_rays(T, (INTR.height, INTR.width))
     C = T[:3, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (x_m - C[0]) / d[..., 0]
@@ -89,17 +91,7 @@ def test_a_scaled_mask_gives_the_same_contact() -> None:
 
 def _floor_mask(T: np.ndarray, x_max_m: float, shape: tuple[int, int]) -> np.ndarray:
     """Pixels (at shape) whose ray meets the floor z = 0 nearer than x = x_max_m."""
-    h, w = shape
-    v, u = np.mgrid[0:h, 0:w]
-    rays = np.stack(
-        [
-            ((u + 0.5) * INTR.width / w - INTR.cx) / INTR.fx,
-            ((v + 0.5) * INTR.height / h - INTR.cy) / INTR.fy,
-            np.ones(u.shape),
-        ],
-        -1,
-    )
-    d = rays @ T[:3, :3].T
+    d = _world_rays(T, shape)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -T[2, 3] / d[..., 2]
     return (d[..., 2] < 0) & (T[0, 3] + t * d[..., 0] < x_max_m)
