@@ -153,6 +153,35 @@ def test_floor_plane_gives_the_metric_scale() -> None:
     assert scale.observe(cam_z, floor[:30]) is None
 
 
+def test_a_videos_floor_may_rescale_depth_that_shrank() -> None:
+    """Regression: in a tour video (no motion prior) a walk that started after a pause was
+    tracked short, its sweeps' depths came out short with it, and 20 frames later they were
+    0.3x the truth; the floor said so (scale 3), but a robot's window (0.65-1.55) dropped
+    every estimate and the map stayed a third of its size. A video's frames may now take
+    such a scale once two frames in a row agree; a robot's still never do."""
+    rng = np.random.default_rng(4)
+    true_s = 2.8  # the depths are 1 / 2.8 of the real ones
+    cam_z = H / true_s
+
+    def cloud() -> np.ndarray:
+        floor = rng.normal(0.0, 0.003, 400)
+        return np.concatenate([floor, rng.uniform(0.3, 1.5, 1200) / true_s])
+
+    robot = FloorScale(H, FloorScaleConfig())
+    assert robot.observe(cam_z, cloud()) is None and robot.observe(cam_z, cloud()) is None
+    video = FloorScale(H, FloorScaleConfig())
+    assert video.observe(cam_z, cloud(), video=True) is None  # one frame alone is not enough
+    s = video.observe(cam_z, cloud(), video=True)
+    assert s == pytest.approx(true_s, rel=0.03) and video.estimates == 1
+    # a bed top taken for the floor in one frame (scale 2.3), then the floor again: ignored
+    bed = FloorScale(H, FloorScaleConfig())
+    top = rng.normal(0.5, 0.003, 500)
+    assert bed.observe(H, top, video=True) is None
+    level = np.concatenate([rng.normal(0.0, 0.003, 400), rng.uniform(0.3, 1.5, 1200)])
+    assert bed.observe(H, level, video=True) == pytest.approx(1.0, rel=0.02)
+    assert bed.observe(H, top, video=True) is None and bed.scale == pytest.approx(1.0, rel=0.02)
+
+
 def test_depth_of_a_textured_plane() -> None:
     """A fronto-parallel plane at 2.2 m seen from two cameras 0.25 m apart (exact warp)."""
     rng = np.random.default_rng(1)
@@ -566,6 +595,33 @@ def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimW
     sigma = math.radians(5.0)
     assert turn_yaw(blank, blank, K, start.pitch_rad, turns[0], sigma, cfg) is None
     assert turn_yaw(here, elsewhere, K, start.pitch_rad, turns[0], sigma, cfg) is None
+
+
+def test_a_lost_video_frame_takes_its_turn_from_the_pictures(apartment: SimWorld) -> None:
+    """Regression: a video frame that could not be tracked coasted on the last velocity, and
+    in a look-around facing a bare wall a spin carried on after it had turned back (one
+    tour: 57 degrees of heading and 1.5 m of walk in ten lost frames). Every video frame's
+    turn in place is now measured by aligning the pictures: the features' prior, and the
+    pose when they fail."""
+    start = PlanarPose(3.53, 6.18, 0.44)  # a wall 0.4-0.7 m away, almost no ORB features
+    turns = [math.radians(d) for d in (6.0, 6.0, 6.0, -6.0, -6.0)]
+
+    def run(cfg: MonocularSlamConfig) -> tuple[MonocularSlam, float]:
+        slam = MonocularSlam(apartment.renderer.intrinsics, H, cfg)
+        p = start
+        geo = slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, 0), None)
+        for i, t in enumerate(turns):
+            p = p.moved(0.0, 0.0, t)
+            geo = slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, i + 1), None)
+        est = Pose2D.from_T_world_cam(geo.T_world_cam)
+        assert math.hypot(est.x_m, est.y_m) < 0.05  # turned in place
+        return slam, math.degrees(abs(wrap(est.yaw_rad - sum(turns))))
+
+    slam, err = run(MonocularSlamConfig())
+    assert slam.stats.lost_frames == len(turns)  # the premise: too few features to track
+    assert slam.stats.direct_turns == len(turns) and err < 1.0
+    coasting, err_coast = run(MonocularSlamConfig(direct=DirectYawConfig(enabled=False)))
+    assert coasting.stats.direct_turns == 0 and err_coast > 5.0
 
 
 def test_heading_errors_are_taken_about_the_mean_offset() -> None:

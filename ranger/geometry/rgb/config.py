@@ -87,6 +87,8 @@ class MonocularSlamConfig:
         video_sigma / video_radius_px: frames without a command (a video) are predicted at
             constant velocity with this prior (forward m, left m, yaw rad) and matched
             within this radius (tracking pixels).
+        video_turn_sigma_rad: the yaw prior of a video frame whose turn in place was
+            measured from the pictures (direct, searched over video_sigma's yaw).
     """
 
     tracking_width_px: int = 320
@@ -125,6 +127,7 @@ class MonocularSlamConfig:
     reloc_drift_sigma: tuple[float, float, float] = (0.2, 0.2, math.radians(3.0))
     video_sigma: tuple[float, float, float] = (0.12, 0.06, math.radians(8.0))
     video_radius_px: float = 50.0
+    video_turn_sigma_rad: float = math.radians(2.0)
     features: FeatureConfig = field(default_factory=FeatureConfig)
     solver: PoseSolverConfig = field(default_factory=PoseSolverConfig)
     sweep: PlaneSweepConfig = field(default_factory=PlaneSweepConfig)

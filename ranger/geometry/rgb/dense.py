@@ -113,9 +113,12 @@ class DenseDepth:
                     T_ref = fit.pose.T_world_cam(self._h)
         return np.linalg.solve(T_src, T_ref)
 
-    def depth(self, view: View, candidates: Iterable[View]) -> tuple[np.ndarray, np.ndarray] | None:
+    def depth(
+        self, view: View, candidates: Iterable[View], video: bool = False
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         """Metric depth and quality of a view, or None when none of the candidate views has a
-        baseline to it."""
+        baseline to it. video: a frame without a motion prior (the floor's scale may be
+        further off)."""
         srcs = self._sources(view, candidates)
         if not srcs:
             return None
@@ -133,7 +136,7 @@ class DenseDepth:
         if good.sum() >= self.config.floor.min_inliers:
             pts = self._rays_z1[good] * d[good][:, None]
             z = (pts @ T_world_ref[:3, :3].T)[:, 2] + T_world_ref[2, 3]
-            s = self._scale.observe(T_world_ref[2, 3], z)
+            s = self._scale.observe(T_world_ref[2, 3], z, video)
         # this frame's own floor fixes its scale; without one the map's recent median does.
         # Depth errors would otherwise compound: a short baseline gives shallow depth, which
         # gives the next step a short translation, and so on.

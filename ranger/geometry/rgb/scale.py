@@ -15,7 +15,12 @@ class FloorScaleConfig:
     estimates whose median is the map's scale; min_scale / max_scale: estimates outside are
     taken as a wrong floor (a bed or table top taken for the floor gives about 2) and
     dropped; the steps are metric to about 10% from the motion prior, so depth cannot be
-    off by more than that window."""
+    off by more than that window. video_min_scale / video_max_scale: the window for a
+    video's frames, which have no motion prior: a tracked walk that starts after a pause
+    comes out short, its sweeps' baselines and depths with it, and the next steps shorter
+    still (0.3x in 20 frames of one tour), so a video's floor may call for any scale in
+    this window; outside the narrow one it is only believed when two frames in a row
+    agree within video_agree (one frame facing a bed top reads about 2.3)."""
 
     lowest_fraction: float = 0.2
     tolerance_m: float = 0.03
@@ -24,6 +29,9 @@ class FloorScaleConfig:
     history: int = 25
     min_scale: float = 0.65
     max_scale: float = 1.55
+    video_min_scale: float = 0.33
+    video_max_scale: float = 3.0
+    video_agree: float = 0.15
 
 
 def fit_floor_height(
@@ -55,9 +63,11 @@ class FloorScale:
         self._cfg = config
         self._rng = np.random.default_rng(seed)
         self._history: list[float] = []
+        self._last_wide: float | None = None
 
     def reset(self) -> None:
         self._history.clear()
+        self._last_wide = None
 
     @property
     def scale(self) -> float:
@@ -68,15 +78,27 @@ class FloorScale:
     def estimates(self) -> int:
         return len(self._history)
 
-    def observe(self, camera_z: float, points_z: np.ndarray) -> float | None:
+    def observe(self, camera_z: float, points_z: np.ndarray, video: bool = False) -> float | None:
         """Add the estimate of one point cloud (unscaled heights in the map frame, camera at
-        camera_z); returns that frame's scale or None when no floor was found."""
-        floor = fit_floor_height(points_z, self._cfg, self._rng)
+        camera_z); returns that frame's scale or None when no floor was found (or its
+        scale is not believed). video: a frame without a motion prior (see
+        FloorScaleConfig)."""
+        c = self._cfg
+        floor = fit_floor_height(points_z, c, self._rng)
         if floor is None or camera_z - floor <= 1e-3:
             return None
         s = self._h / (camera_z - floor)
-        if not self._cfg.min_scale <= s <= self._cfg.max_scale:
-            return None
+        if not c.min_scale <= s <= c.max_scale:
+            last, self._last_wide = self._last_wide, s
+            if not (
+                video
+                and c.video_min_scale <= s <= c.video_max_scale
+                and last is not None
+                and abs(s / last - 1.0) <= c.video_agree
+            ):
+                return None
+        else:
+            self._last_wide = None
         self._history.append(s)
         del self._history[: -self._cfg.history]
         return s

@@ -189,6 +189,7 @@ class MonocularSlam:
         tracking_ok = True
         blocked_move = False
         stay = PlanarPose(prev.x_m, prev.y_m, prev.yaw_rad, pred.pitch_rad)  # a blocked move
+        turned: PlanarPose | None = None  # a video frame's turn in place, from the pictures
         fit: PoseFit | None = None
         static = (
             cfg.visual_correction
@@ -206,6 +207,11 @@ class MonocularSlam:
             # a turn measured from the pictures is the prior that the features refine (or
             # the pose, when they cannot be tracked)
             pred, sigma = self._direct_turn(action, prev, pred, sigma, g_depth)
+            if video:
+                turned = self._video_turn(prev, pred, g_depth)
+                if turned is not None:
+                    pred = PlanarPose(pred.x_m, pred.y_m, turned.yaw_rad, pred.pitch_rad)
+                    sigma = np.r_[sigma[:2], cfg.video_turn_sigma_rad]
             fit = self._track_active(feats, pred, sigma, prev, action, video)
             relocalised = False
             if fit is None:
@@ -216,7 +222,7 @@ class MonocularSlam:
             if fit is None:
                 tracking_ok = False
                 blocked_move = self._only_shifted(action, g_depth, cfg.lost_blocked_tolerance)
-                pose = stay if blocked_move else pred
+                pose = stay if blocked_move else turned if turned is not None else pred
             elif not relocalised and self._only_shifted(
                 action, g_depth, cfg.tracked_blocked_tolerance, cfg.tracked_blocked_ratio
             ):
@@ -241,13 +247,14 @@ class MonocularSlam:
             self._lost_var = self._lost_var + sigma**2 + np.array([blocked**2, 0.0, 0.0])
             self._lost += 1
         self._pose = pose
-        if tracking_ok:
-            self._velocity = prev.delta_to(pose)  # (lost: coast on the last good velocity)
+        if tracking_ok or turned is not None:
+            # (lost: coast on the last good velocity, unless the pictures showed the turn)
+            self._velocity = prev.delta_to(pose)
         self._last_gray = g_depth
         view = View(frame.index, pose, g_depth, feats)
         T_world_cam = pose.T_world_cam(self._h)
 
-        depth = None if static else self._dense.depth(view, self._source_candidates())
+        depth = None if static else self._dense.depth(view, self._source_candidates(), video)
         confirmed = (
             self._kf_depth.confirmed(
                 self._active, depth[0], depth[1], T_world_cam, cfg.confirm_tolerance
@@ -343,6 +350,33 @@ class MonocularSlam:
         return PlanarPose(pred.x_m, pred.y_m, yaw, pred.pitch_rad), np.r_[
             sigma[:2], cfg.direct.sigma_rad
         ]
+
+    def _video_turn(
+        self, prev: PlanarPose, pred: PlanarPose, gray: np.ndarray
+    ) -> PlanarPose | None:
+        """A video frame (no command): the pose turned in place by the yaw that aligns the
+        last picture with this one (searched around pred's), or None when the pictures do
+        not show a turn in place (walking, too little texture). It is the yaw prior that
+        the features refine, and the pose when they cannot be tracked: at the starts and
+        stops of a look-around the constant velocity is off by a whole turn rate, and a
+        spin lost over a bare wall coasted on after it had turned back (57 deg of heading
+        and 1.5 m of walk in ten frames of one tour)."""
+        cfg = self.config
+        if not cfg.direct.enabled or self._last_gray is None:
+            return None
+        found = turn_yaw(
+            self._last_gray,
+            gray,
+            self._K_depth,
+            prev.pitch_rad,
+            prev.delta_to(pred)[2],
+            cfg.video_sigma[2],
+            cfg.direct,
+        )
+        if found is None:
+            return None
+        self._direct_turns += 1
+        return PlanarPose(prev.x_m, prev.y_m, wrap(prev.yaw_rad + found.dyaw_rad), pred.pitch_rad)
 
     def _source_candidates(self) -> list[View]:
         """Views a new frame may be swept against: the recent ones and the last keyframes."""
