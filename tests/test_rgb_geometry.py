@@ -25,6 +25,7 @@ from ranger.eval.video_geometry import (
     heading_errors_rad,
     run_video_geometry_bench,
 )
+from ranger.geometry.base import GeometryEstimate
 from ranger.geometry.rgb.depth import PlaneSweepConfig, plane_sweep
 from ranger.geometry.rgb.direct import DirectYawConfig, turn_yaw
 from ranger.geometry.rgb.features import FeatureConfig, OrbExtractor, match_guided
@@ -38,6 +39,7 @@ from ranger.planning.fmm import Pose2D
 from ranger.presets import Preset, build_robot_navigator, build_sim_navigator, get_preset
 
 H = 0.88
+BARE_WALL = PlanarPose(3.53, 6.18, 0.44)  # scene 2: a wall 0.4-0.7 m away, few ORB features
 
 
 @pytest.fixture(scope="module")
@@ -545,30 +547,34 @@ def test_a_fit_far_from_the_commanded_motion_is_not_believed() -> None:
     assert not m.plausible(tpred, tpred.moved(0.2, 0.0, 0.0), tsig, Action.TURN_LEFT, 3.0)
 
 
+def _turn_at_bare_wall(
+    world: SimWorld, turns: list[float], action: Action | None, cfg: MonocularSlamConfig
+) -> tuple[MonocularSlam, GeometryEstimate]:
+    """A SLAM that saw the view from BARE_WALL turn in place by turns (radians), each frame
+    given action; the last estimate."""
+    slam = MonocularSlam(world.renderer.intrinsics, H, cfg)
+    p = BARE_WALL
+    geo = slam.track(_frame(world.renderer.render(p.T_world_cam(H)).rgb, 0), None)
+    for i, t in enumerate(turns):
+        p = p.moved(0.0, 0.0, t)
+        geo = slam.track(_frame(world.renderer.render(p.T_world_cam(H)).rgb, i + 1), action)
+    return slam, geo
+
+
 def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimWorld) -> None:
     """Regression: facing a bare wall ORB finds almost no features, every turn was lost and
     took the commanded 30 degrees, and in scene 0 ep 2 the heading was 7 degrees off after
     the initial scan. A lost turn's yaw now comes from aligning the pictures (direct.py)."""
-    start = PlanarPose(3.53, 6.18, 0.44)  # a wall 0.4-0.7 m away, almost no ORB features
     turns = [math.radians(d) for d in (34.0, 27.5, 34.0)]  # the commanded turn is 30
-
-    def run(cfg: MonocularSlamConfig) -> tuple[MonocularSlam, float]:
-        slam = MonocularSlam(apartment.renderer.intrinsics, H, cfg)
-        p = start
-        geo = slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, 0), None)
-        for i, t in enumerate(turns):
-            p = p.moved(0.0, 0.0, t)
-            rgb = apartment.renderer.render(p.T_world_cam(H)).rgb
-            geo = slam.track(_frame(rgb, i + 1), Action.TURN_LEFT)
-        yaw = Pose2D.from_T_world_cam(geo.T_world_cam).yaw_rad
-        return slam, math.degrees(abs(wrap(yaw - sum(turns))))
-
-    slam, err = run(MonocularSlamConfig())
+    slam, geo = _turn_at_bare_wall(apartment, turns, Action.TURN_LEFT, MonocularSlamConfig())
+    yaw = Pose2D.from_T_world_cam(geo.T_world_cam).yaw_rad
     assert slam.stats.lost_frames == 3  # the premise: too few features to track
     assert slam.stats.direct_turns == 3
-    assert err < 1.0
-    prior_only, err_prior = run(MonocularSlamConfig(direct=DirectYawConfig(enabled=False)))
-    assert prior_only.stats.direct_turns == 0 and err_prior > 5.0
+    assert math.degrees(abs(wrap(yaw - sum(turns)))) < 1.0
+    no_direct = MonocularSlamConfig(direct=DirectYawConfig(enabled=False))
+    prior_only, geo = _turn_at_bare_wall(apartment, turns, Action.TURN_LEFT, no_direct)
+    yaw = Pose2D.from_T_world_cam(geo.T_world_cam).yaw_rad
+    assert prior_only.stats.direct_turns == 0 and math.degrees(abs(wrap(yaw - sum(turns)))) > 5.0
 
     # where features track, the measured turn is the prior they refine
     textured = next(p for p in _starts(apartment, 6) if _textured(apartment, p))
@@ -587,14 +593,14 @@ def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimW
     # pictures that cannot tell give no turn: blank, or of two different places
     K = apartment.renderer.intrinsics.scaled(160, 120).K
     blank = np.full((120, 160), 90.0, np.float32)
-    here = _gray(apartment.renderer.render(start.T_world_cam(H)).rgb, (160, 120))
+    here = _gray(apartment.renderer.render(BARE_WALL.T_world_cam(H)).rgb, (160, 120))
     elsewhere = _gray(
         apartment.renderer.render(_starts(apartment, 1)[0].T_world_cam(H)).rgb, (160, 120)
     )
     cfg = DirectYawConfig()
     sigma = math.radians(5.0)
-    assert turn_yaw(blank, blank, K, start.pitch_rad, turns[0], sigma, cfg) is None
-    assert turn_yaw(here, elsewhere, K, start.pitch_rad, turns[0], sigma, cfg) is None
+    assert turn_yaw(blank, blank, K, BARE_WALL.pitch_rad, turns[0], sigma, cfg) is None
+    assert turn_yaw(here, elsewhere, K, BARE_WALL.pitch_rad, turns[0], sigma, cfg) is None
 
 
 def test_a_lost_video_frame_takes_its_turn_from_the_pictures(apartment: SimWorld) -> None:
@@ -603,16 +609,10 @@ def test_a_lost_video_frame_takes_its_turn_from_the_pictures(apartment: SimWorld
     tour: 57 degrees of heading and 1.5 m of walk in ten lost frames). Every video frame's
     turn in place is now measured by aligning the pictures: the features' prior, and the
     pose when they fail."""
-    start = PlanarPose(3.53, 6.18, 0.44)  # a wall 0.4-0.7 m away, almost no ORB features
     turns = [math.radians(d) for d in (6.0, 6.0, 6.0, -6.0, -6.0)]
 
     def run(cfg: MonocularSlamConfig) -> tuple[MonocularSlam, float]:
-        slam = MonocularSlam(apartment.renderer.intrinsics, H, cfg)
-        p = start
-        geo = slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, 0), None)
-        for i, t in enumerate(turns):
-            p = p.moved(0.0, 0.0, t)
-            geo = slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, i + 1), None)
+        slam, geo = _turn_at_bare_wall(apartment, turns, None, cfg)
         est = Pose2D.from_T_world_cam(geo.T_world_cam)
         assert math.hypot(est.x_m, est.y_m) < 0.05  # turned in place
         return slam, math.degrees(abs(wrap(est.yaw_rad - sum(turns))))

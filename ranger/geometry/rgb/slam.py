@@ -334,22 +334,33 @@ class MonocularSlam:
             or self._last_gray is None
         ):
             return pred, sigma
+        yaw = self._measured_yaw(prev, pred, float(sigma[2]), gray)
+        if yaw is None:
+            return pred, sigma
+        return PlanarPose(pred.x_m, pred.y_m, yaw, pred.pitch_rad), np.r_[
+            sigma[:2], cfg.direct.sigma_rad
+        ]
+
+    def _measured_yaw(
+        self, prev: PlanarPose, pred: PlanarPose, sigma_rad: float, gray: np.ndarray
+    ) -> float | None:
+        """The heading (radians) that aligns the last picture with this one, searched around
+        pred's turn within sigma_rad (see direct.turn_yaw), or None when the pictures cannot
+        tell."""
+        assert self._last_gray is not None
         found = turn_yaw(
             self._last_gray,
             gray,
             self._K_depth,
             prev.pitch_rad,
             prev.delta_to(pred)[2],
-            float(sigma[2]),
-            cfg.direct,
+            sigma_rad,
+            self.config.direct,
         )
         if found is None:
-            return pred, sigma
+            return None
         self._direct_turns += 1
-        yaw = wrap(prev.yaw_rad + found.dyaw_rad)
-        return PlanarPose(pred.x_m, pred.y_m, yaw, pred.pitch_rad), np.r_[
-            sigma[:2], cfg.direct.sigma_rad
-        ]
+        return wrap(prev.yaw_rad + found.dyaw_rad)
 
     def _video_turn(
         self, prev: PlanarPose, pred: PlanarPose, gray: np.ndarray
@@ -364,19 +375,8 @@ class MonocularSlam:
         cfg = self.config
         if not cfg.direct.enabled or self._last_gray is None:
             return None
-        found = turn_yaw(
-            self._last_gray,
-            gray,
-            self._K_depth,
-            prev.pitch_rad,
-            prev.delta_to(pred)[2],
-            cfg.video_sigma[2],
-            cfg.direct,
-        )
-        if found is None:
-            return None
-        self._direct_turns += 1
-        return PlanarPose(prev.x_m, prev.y_m, wrap(prev.yaw_rad + found.dyaw_rad), pred.pitch_rad)
+        yaw = self._measured_yaw(prev, pred, cfg.video_sigma[2], gray)
+        return None if yaw is None else PlanarPose(prev.x_m, prev.y_m, yaw, pred.pitch_rad)
 
     def _source_candidates(self) -> list[View]:
         """Views a new frame may be swept against: the recent ones and the last keyframes."""
