@@ -25,7 +25,6 @@ from ranger.eval.video_geometry import (
     heading_errors_rad,
     run_video_geometry_bench,
 )
-from ranger.geometry.base import GeometryEstimate
 from ranger.geometry.rgb.depth import PlaneSweepConfig, plane_sweep
 from ranger.geometry.rgb.direct import DirectYawConfig, turn_yaw
 from ranger.geometry.rgb.features import FeatureConfig, OrbExtractor, match_guided
@@ -160,7 +159,7 @@ def test_a_videos_floor_may_rescale_depth_that_shrank() -> None:
     tracked short, its sweeps' depths came out short with it, and 20 frames later they were
     0.3x the truth; the floor said so (scale 3), but a robot's window (0.65-1.55) dropped
     every estimate and the map stayed a third of its size. A video's frames may now take
-    such a scale once two frames in a row agree; a robot's still never do."""
+    such a scale once two floor estimates in a row agree; a robot's still never do."""
     rng = np.random.default_rng(4)
     true_s = 2.8  # the depths are 1 / 2.8 of the real ones
     cam_z = H / true_s
@@ -549,16 +548,16 @@ def test_a_fit_far_from_the_commanded_motion_is_not_believed() -> None:
 
 def _turn_at_bare_wall(
     world: SimWorld, turns: list[float], action: Action | None, cfg: MonocularSlamConfig
-) -> tuple[MonocularSlam, GeometryEstimate]:
+) -> tuple[MonocularSlam, Pose2D]:
     """A SLAM that saw the view from BARE_WALL turn in place by turns (radians), each frame
-    given action; the last estimate."""
+    given action; the last pose it estimated."""
     slam = MonocularSlam(world.renderer.intrinsics, H, cfg)
     p = BARE_WALL
     geo = slam.track(_frame(world.renderer.render(p.T_world_cam(H)).rgb, 0), None)
     for i, t in enumerate(turns):
         p = p.moved(0.0, 0.0, t)
         geo = slam.track(_frame(world.renderer.render(p.T_world_cam(H)).rgb, i + 1), action)
-    return slam, geo
+    return slam, Pose2D.from_T_world_cam(geo.T_world_cam)
 
 
 def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimWorld) -> None:
@@ -566,15 +565,14 @@ def test_a_turn_facing_a_bare_wall_is_measured_from_the_pictures(apartment: SimW
     took the commanded 30 degrees, and in scene 0 ep 2 the heading was 7 degrees off after
     the initial scan. A lost turn's yaw now comes from aligning the pictures (direct.py)."""
     turns = [math.radians(d) for d in (34.0, 27.5, 34.0)]  # the commanded turn is 30
-    slam, geo = _turn_at_bare_wall(apartment, turns, Action.TURN_LEFT, MonocularSlamConfig())
-    yaw = Pose2D.from_T_world_cam(geo.T_world_cam).yaw_rad
+    slam, est = _turn_at_bare_wall(apartment, turns, Action.TURN_LEFT, MonocularSlamConfig())
     assert slam.stats.lost_frames == 3  # the premise: too few features to track
     assert slam.stats.direct_turns == 3
-    assert math.degrees(abs(wrap(yaw - sum(turns)))) < 1.0
+    assert math.degrees(abs(wrap(est.yaw_rad - sum(turns)))) < 1.0
     no_direct = MonocularSlamConfig(direct=DirectYawConfig(enabled=False))
-    prior_only, geo = _turn_at_bare_wall(apartment, turns, Action.TURN_LEFT, no_direct)
-    yaw = Pose2D.from_T_world_cam(geo.T_world_cam).yaw_rad
-    assert prior_only.stats.direct_turns == 0 and math.degrees(abs(wrap(yaw - sum(turns)))) > 5.0
+    prior_only, est = _turn_at_bare_wall(apartment, turns, Action.TURN_LEFT, no_direct)
+    assert prior_only.stats.direct_turns == 0
+    assert math.degrees(abs(wrap(est.yaw_rad - sum(turns)))) > 5.0
 
     # where features track, the measured turn is the prior they refine
     textured = next(p for p in _starts(apartment, 6) if _textured(apartment, p))
@@ -612,8 +610,7 @@ def test_a_lost_video_frame_takes_its_turn_from_the_pictures(apartment: SimWorld
     turns = [math.radians(d) for d in (6.0, 6.0, 6.0, -6.0, -6.0)]
 
     def run(cfg: MonocularSlamConfig) -> tuple[MonocularSlam, float]:
-        slam, geo = _turn_at_bare_wall(apartment, turns, None, cfg)
-        est = Pose2D.from_T_world_cam(geo.T_world_cam)
+        slam, est = _turn_at_bare_wall(apartment, turns, None, cfg)
         assert math.hypot(est.x_m, est.y_m) < 0.05  # turned in place
         return slam, math.degrees(abs(wrap(est.yaw_rad - sum(turns))))
 

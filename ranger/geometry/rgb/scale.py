@@ -19,8 +19,9 @@ class FloorScaleConfig:
     video's frames, which have no motion prior: a tracked walk that starts after a pause
     comes out short, its sweeps' baselines and depths with it, and the next steps shorter
     still (0.3x in 20 frames of one tour), so a video's floor may call for any scale in
-    this window; outside the narrow one it is only believed when two frames in a row
-    agree within video_agree (one frame facing a bed top reads about 2.3)."""
+    this window; outside the narrow one it is only believed when it agrees within
+    video_agree with the floor estimate before it, which was outside the narrow one too
+    (one frame facing a bed top reads about 2.3)."""
 
     lowest_fraction: float = 0.2
     tolerance_m: float = 0.03
@@ -100,5 +101,5 @@ class FloorScale:
         else:
             self._last_wide = None
         self._history.append(s)
-        del self._history[: -self._cfg.history]
+        del self._history[: -c.history]
         return s
