@@ -19,12 +19,10 @@ from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig, poin
 from ranger.perception.base import strip_edges
 from ranger.planning.fmm import FMMPlanner, Pose2D, line_free
 from ranger.planning.high_level import (
-    FrontierChoice,
     HierarchicalPlanner,
     Mode,
     PlanContext,
     PlannerConfig,
-    Target,
     approach_mask,
     disk_mask,
     frontier_value,
@@ -597,33 +595,3 @@ def test_subgoal_ahead_on_a_speckled_map() -> None:
                 near.append(math.dist((x, y), plan.subgoal_xy))
     assert len(near) >= 25
     assert min(near) >= 0.2
-
-
-def test_frontier_next_to_the_trail_is_not_a_target() -> None:
-    """Regression (rgb, scene 3 ep 1 of the contextual set): a frontier half a meter from
-    where the robot had stood stayed a frontier, since the camera does not see the floor
-    within about a meter, and the robot went back and forth next to it for 90 steps. Cells
-    of a frontier within frontier_trail_m of the trail are targets only when no other
-    frontier is left."""
-    g = _grids()
-    _room(g, door=True)
-    lo, hi = g.to_cell(-1.5, -1.5), g.to_cell(1.5, 1.5)
-    mid = (lo[0] + hi[0]) // 2
-    g.obstacle_hits[mid - 10 : mid + 10, lo[1]] = 0  # a west door too
-    g._grow(0, 0, g.shape[0] - 1, g.shape[1] - 1)
-    cfg = PlannerConfig(frontier_choice=FrontierChoice.NEAREST)
-    pose = Pose2D(0.3, 0.0, 0.0)
-
-    def choice() -> Target | None:
-        ctx = replace(_ctx(g, []), reach=FMMPlanner().reach_field(g, pose))
-        return HierarchicalPlanner(cfg).select(ctx)
-
-    east = choice()
-    assert east is not None and east.xy[0] > 1.0  # the nearer door
-    for x in np.arange(0.3, 1.2, 0.05):  # walked up to 0.3 m from the east door and back
-        g.mark_footprint(float(x), 0.0, 0.18)
-    t = choice()
-    assert t is not None and t.xy[0] < -1.0
-    g.obstacle_hits[mid - 10 : mid + 10, lo[1]] = 5  # the west door closed again
-    t = choice()
-    assert t is not None and t.xy[0] > 1.0  # beside the trail, but all there is

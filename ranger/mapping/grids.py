@@ -238,20 +238,6 @@ class OccupancyGrids:
         self._clearance = (self.version, out)
         return out
 
-    def trail_distance_m(self) -> np.ndarray:
-        """Distance (meters) from each cell centre to the nearest cell the robot's centre
-        has been on (computed around the observed area, large elsewhere)."""
-        win = self.window(2.0)
-        out = np.full(self.shape, 99.0, dtype=np.float32)
-        if not self.visited[win].any():
-            return out
-        off = (~self.visited[win]).astype(np.uint8)
-        out[win] = (
-            cv2.distanceTransform(off, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-            * self.config.resolution_m
-        )
-        return out
-
     # -- updates -------------------------------------------------------------------------
     def integrate(self, geo: GeometryEstimate) -> None:
         """Add a frame's confident points: band points are obstacle hits, every point is

@@ -56,9 +56,6 @@ class PlannerConfig:
     that a video showed needs more than one a room away); distance_weight: value lost per
     meter of travel; hysteresis: score margin a new frontier needs to replace the current
     one; frontier_visited_m: frontiers this close to the robot are being explored already;
-    frontier_trail_m: frontier cells this close to the robot's trail are targets only when
-    no other frontier is left (the camera does not see the floor within about a meter, so
-    they stay frontiers however close the robot comes);
     stall_steps: steps without getting 0.25 m closer before a target is given up; detour_m:
     a path that grows by more than this (meters) restarts that count from the new length;
     ban_radius_m: frontiers this close to a banned one are banned too; retry_near_m: an
@@ -81,7 +78,6 @@ class PlannerConfig:
     hysteresis: float = 0.25
     frontier_choice: FrontierChoice = FrontierChoice.VALUE
     frontier_visited_m: float = 0.3
-    frontier_trail_m: float = 0.6
     stall_steps: int = 25
     detour_m: float = 1.0
     ban_radius_m: float = 0.6
@@ -357,16 +353,12 @@ class HierarchicalPlanner:
                 best, best_d = t, d
         return best
 
-    def _frontier(
-        self, ctx: PlanContext, use_prior: bool = True, trail_m: float | None = None
-    ) -> Target | None:
+    def _frontier(self, ctx: PlanContext, use_prior: bool = True) -> Target | None:
         c = self.config
-        trail_m = c.frontier_trail_m if trail_m is None else trail_m
         scored: list[tuple[float, Frontier, str]] = []
         vals = ctx.values
         finite = vals[np.isfinite(vals)]
         prior = float(np.median(finite)) if finite.size else 0.0
-        trail = ctx.grids.trail_distance_m()
         for f in ctx.grids.frontiers(use_prior):
             key = f"frontier:{f.target_cell[0] // 10}:{f.target_cell[1] // 10}"
             if key in self.blacklist or any(
@@ -376,7 +368,6 @@ class HierarchicalPlanner:
             # only the frontier cells the robot can stand on count; one at its feet is visited
             reach = ctx.reach[f.cells[:, 0], f.cells[:, 1]]
             ok = np.isfinite(reach) & (reach >= c.frontier_visited_m)
-            ok &= trail[f.cells[:, 0], f.cells[:, 1]] >= trail_m
             if not ok.any():
                 continue
             d = float(reach[ok].min())
@@ -393,10 +384,7 @@ class HierarchicalPlanner:
         if not scored and use_prior and ctx.grids.has_prior:
             # nothing new beyond what a video showed: look again where only the video looked
             # (the target may have been missed there, or moved)
-            return self._frontier(ctx, use_prior=False, trail_m=trail_m)
-        if not scored and trail_m > 0.0:
-            # only frontiers beside the trail are left: better those than giving up
-            return self._frontier(ctx, use_prior, trail_m=0.0)
+            return self._frontier(ctx, use_prior=False)
         if not scored:
             return None
         scored.sort(key=lambda s: -s[0])
