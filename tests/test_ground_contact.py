@@ -185,5 +185,25 @@ def test_the_arrival_check_goes_by_the_latest_foot_seen_ahead() -> None:
     assert ahead([at(17, 9, "bed", 1.6, 0.0), at(17, 8, "bed", 1.1, 0.0)]) == pytest.approx(1.1)
     # other labels, feet behind or beside the robot, and far ones are not the target's
     assert ahead([at(17, 5, "chair", 1.0, 0.0)]) is None
-    assert ahead([at(17, 2, "bed", -1.0, 0.0), at(17, 2, "bed", 1.0, 1.0)]) is None
+    assert ahead([at(17, 2, "bed", -1.0, 0.0), at(17, 2, "bed", 1.0, 1.5)]) is None
     assert ahead([at(17, 2, "bed", c.max_range_m + 0.5, 0.0)]) is None
+
+
+def test_the_arrival_check_counts_the_targets_foot_at_the_edge_of_the_picture() -> None:
+    """Regression (rgb, scene 7 ep 3): 0.75 m from a 2.45 m wide sofa, facing its centre,
+    the look down saw its nearest foot 0.79 m off at 36 degrees, just outside the 35 degrees
+    then allowed; the foot seen a step before, 1.56 m off straight ahead, sent the robot 3
+    steps on, to 0.25 m from the sofa (0.75 m of path the episode did not need). The
+    target's own foot counts out to the picture's edge."""
+    c = GroundContactConfig(enabled=True)
+    yaw = math.radians(-66.0)
+    near = (0.79 * math.cos(yaw + math.radians(36.0)), 0.79 * math.sin(yaw + math.radians(36.0)))
+    far = (1.56 * math.cos(yaw), 1.56 * math.sin(yaw))
+    feet = [SeenFoot(1, "sofa", far, 22), SeenFoot(1, "sofa", near, 23)]
+    assert foot_ahead(feet, 0.0, 0.0, yaw, 1, "sofa", c) == pytest.approx(0.79)
+    # beside the robot (out of the picture) it is still not the target's
+    side = (0.79 * math.cos(yaw + math.radians(60.0)), 0.79 * math.sin(yaw + math.radians(60.0)))
+    assert foot_ahead([SeenFoot(1, "sofa", side, 23)], 0.0, 0.0, yaw, 1, "sofa", c) is None
+    # another detection with its label that far aside is not (scene 0 ep 3: a second "tv
+    # monitor" at the picture's edge sent the robot, already in range, after it)
+    assert foot_ahead([SeenFoot(7, "sofa", near, 23)], 0.0, 0.0, yaw, 1, "sofa", c) is None

@@ -44,7 +44,11 @@ class GroundContactConfig:
     forward (forward_step_m a step) until it is about that far; at most max_close_rounds
     looks per target; foot_memory_steps / foot_bearing_rad: the contact it goes by is the
     latest one seen in the last foot_memory_steps steps within foot_bearing_rad of its
-    heading, of the target or of anything detected with the target's label;
+    heading, of the target or of anything detected with the target's label, or within
+    own_foot_bearing_rad for the target's own (wider than half the camera's field of view,
+    39.5 degrees in the simulator: a wide object faced at its centre from near by shows its
+    nearest foot at the picture's edge; other detections with its label there are often
+    other things, a picture taken for a tv monitor);
     depth_contact_ratio / floor_below_frac: a mask with floor below it (at least half of
     its lowest row's columns, within floor_below_frac of the image height) whose depth
     median is under depth_contact_ratio of its contact's depth is placed by the contact
@@ -62,6 +66,7 @@ class GroundContactConfig:
     max_close_rounds: int = 2
     foot_memory_steps: int = 8
     foot_bearing_rad: float = math.radians(35.0)
+    own_foot_bearing_rad: float = math.radians(45.0)
     depth_contact_ratio: float = 0.65
     floor_below_frac: float = 0.02
 
@@ -176,22 +181,24 @@ def foot_ahead(
     config: GroundContactConfig,
 ) -> float | None:
     """Horizontal range (meters) from (x_m, y_m) to the target's floor contact: the latest
-    seen, within foot_bearing_rad of yaw_rad and max_range_m, of object_id or of a detection
-    labelled label (the nearest of those); None when there is none.
+    seen within max_range_m, of object_id within own_foot_bearing_rad of yaw_rad or of a
+    detection labelled label within foot_bearing_rad (the nearest of those); None when
+    there is none.
 
     Depth and pose error can map the object away from where it is seen, so that a look at it
     from near by starts another object; and the look down may miss it, after its foot was
     seen a step or two before. feet should hold the last foot_memory_steps steps."""
     best: tuple[int, int, float] | None = None
     hx, hy = math.cos(yaw_rad), math.sin(yaw_rad)
-    min_cos = math.cos(config.foot_bearing_rad)
     for f in feet:
-        if f.object_id != object_id and f.label != label:
+        own = f.object_id == object_id
+        if not own and f.label != label:
             continue
         dx, dy = f.xy_m[0] - x_m, f.xy_m[1] - y_m
         r = math.hypot(dx, dy)
-        # within foot_bearing_rad of the heading: the cosine of the angle to it is larger
-        if r > config.max_range_m or dx * hx + dy * hy < r * min_cos:
+        # within the bearing of the heading: the cosine of the angle to it is larger
+        bearing = config.own_foot_bearing_rad if own else config.foot_bearing_rad
+        if r > config.max_range_m or dx * hx + dy * hy < r * math.cos(bearing):
             continue
         key = (f.step, int(f.object_id == object_id), -r)
         if best is None or key > best:
