@@ -102,12 +102,14 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
     depth sensor: a thicker floor band, more hits per obstacle cell, a shorter range (depth
     error grows with the square of the distance), a detection's points kept near its median
     depth, and objects (mapped from the near surface that monocular depth sees) approached
-    a bit closer; detections with too little trusted depth (turning in place gives none) are
-    placed by where they touch the floor. floor_scan: the floor seen in each image column
-    also maps free space and obstacles' feet (needs a floor segmenter, which the simulator's
-    semantic sensor has and the model presets do not yet); depth then maps obstacles only
-    up to 3 m, and not on floor that the scans saw free far more often than depth put
-    points there (GridConfig.floor_veto)."""
+    a bit closer (0.6 m; privileged's 0.8 m, tried with two other changes, stopped 2 of 31
+    episodes short of the success range, the arrival check by the foot notwithstanding);
+    detections with too little trusted depth (turning in place gives none) are placed by
+    where they touch the floor. floor_scan: the floor seen in each image column also maps
+    free space and obstacles' feet (needs a floor segmenter, which the simulator's semantic
+    sensor has and the model presets do not yet); depth then maps obstacles only up to 3 m,
+    and not on floor that the scans saw free far more often than depth put points there
+    (GridConfig.floor_veto)."""
     return replace(
         nav,
         grid=replace(
@@ -127,6 +129,7 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
             # then depth ignored: the floor scan's walls and the bumps remain
             stuck_min_hits=(10, DEPTH_IGNORED) if floor_scan else (),
             blocked_arc_deg=90.0 if floor_scan else 0.0,
+            shortcut_min_hits=10 if floor_scan else None,
         ),
         # the floor scan maps an object's foot as obstacles apart from the points depth
         # placed on it (a bed's top, a sofa's back): those must not hide it from the approach

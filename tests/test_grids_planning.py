@@ -595,3 +595,55 @@ def test_subgoal_ahead_on_a_speckled_map() -> None:
                 near.append(math.dist((x, y), plan.subgoal_xy))
     assert len(near) >= 25
     assert min(near) >= 0.2
+
+
+def test_a_detour_takes_the_way_that_stronger_depth_evidence_leaves_open() -> None:
+    """Regression (rgb, scene 3 ep 1): stray depth points (3 to 9 a cell) closed the doorway
+    to a toilet 0.8 m away by the true geodesic; the map's way round was 10 m and the robot
+    followed it for 150 steps. A map that takes 10 points a cell kept the door open."""
+    g = _grids()
+    _room(g, half=2.5)
+    g.obstacle_hits[g.obstacle_hits == 5] = 50
+    r0, c = g.to_cell(0.0, -2.5)
+    r1, _ = g.to_cell(0.0, 2.0)
+    g.obstacle_hits[r0 : r1 + 1, c] = 50  # an inner wall, open at its north end
+    rd0, _ = g.to_cell(0.0, -0.3)
+    rd1, _ = g.to_cell(0.0, 0.3)
+    g.obstacle_hits[rd0 : rd1 + 1, c] = 4  # its doorway, closed by stray points
+    g.version += 1
+    fmm = FMMPlanner()
+    pose = Pose2D(-0.6, 0.0, 0.0)
+    goal = disk_mask(g, (0.6, 0.0), 0.1)
+
+    def same(_grids: OccupancyGrids, _reach: np.ndarray) -> np.ndarray:
+        return goal
+
+    def shortcut(grids: OccupancyGrids, at: Pose2D = pose) -> tuple[float, float]:
+        plan = fmm.plan(grids, goal, at)
+        out = fmm.shortcut(plan, grids.with_min_hits(10), same, at, (0.6, 0.0), 1.5, 1.0)
+        return plan.distance_m, out.distance_m
+
+    around, taken = shortcut(g)
+    assert around > 4.0 and taken < 1.5
+    assert (
+        fmm.shortcut(
+            fmm.plan(g, goal, pose), g.with_min_hits(10), same, pose, (0.6, 0.0), 1.5, 1.0
+        ).action
+        == Action.MOVE_FORWARD
+    )
+    # no way round at all: the looser map's way too
+    g.obstacle_hits[r1:, c] = 50
+    g.version += 1
+    around, taken = shortcut(g)
+    assert around == math.inf and taken < 1.5
+    # a doorway that many points close is a wall: no shortcut
+    g.obstacle_hits[rd0 : rd1 + 1, c] = 50
+    g.obstacle_hits[r1:, c] = 0
+    g.version += 1
+    around, taken = shortcut(g)
+    assert taken == around > 4.0
+    # no detour: the plan stays
+    near = Pose2D(-1.5, 0.0, 0.0)
+    goal = disk_mask(g, (-0.6, 0.0), 0.1)
+    plan = fmm.plan(g, goal, near)
+    assert fmm.shortcut(plan, g.with_min_hits(10), same, near, (-0.6, 0.0), 1.5, 1.0) is plan
