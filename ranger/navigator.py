@@ -95,11 +95,7 @@ class NavigatorSettings:
     cell straight ahead). A wall that a pose error moved off the map is met at an angle,
     and one cell ahead let the planner steer a few degrees aside and bump again, for a
     hundred steps; the whole arc on the first bump sent the robot round a corner it had
-    only clipped;
-    shortcut_min_hits / shortcut_ratio / shortcut_margin_m: when the way to the target is a
-    detour, more than shortcut_ratio times the straight line plus shortcut_margin_m, and a
-    map that takes shortcut_min_hits depth points per obstacle cell has a way shorter by as
-    much, the robot takes that one (FMMPlanner.shortcut; None: never)."""
+    only clipped."""
 
     perceive_every_frame: bool = True
     vocabulary: tuple[str, ...] = ()
@@ -112,9 +108,6 @@ class NavigatorSettings:
     max_mark_clears: int = 3
     stuck_min_hits: tuple[int, ...] = ()
     blocked_arc_deg: float = 0.0
-    shortcut_min_hits: int | None = None
-    shortcut_ratio: float = 1.5
-    shortcut_margin_m: float = 1.0
     seed: int = 0
 
 
@@ -919,19 +912,9 @@ class Navigator:
                     continue
                 return None, None, "done"
             self._scan_turns = 0
-            if target.mode == Mode.EXPLORE and self.steps < s.initial_scan_turns:
+            if target.mode == Mode.EXPLORE and self.steps < self.config.settings.initial_scan_turns:
                 return Action.TURN_LEFT, target, "scan"
             plan = self.local.plan(g, target.goal_mask, pose, reach)
-            if s.shortcut_min_hits is not None and g.config.min_hits < s.shortcut_min_hits:
-                plan = self.local.shortcut(
-                    plan,
-                    self.grids.with_min_hits(s.shortcut_min_hits),
-                    self._goal_on(target),
-                    pose,
-                    target.xy,
-                    s.shortcut_ratio,
-                    s.shortcut_margin_m,
-                )
             if plan.reached:
                 act = self._arrived(pose, target)
                 if act is not None:
@@ -963,21 +946,6 @@ class Navigator:
                 return Action.LOOK_DOWN, target, target.mode.value
             return plan.action, target, target.mode.value
         return Action.TURN_LEFT, None, "recover"
-
-    def _goal_on(self, target: Target) -> Callable[[OccupancyGrids, np.ndarray], np.ndarray]:
-        """The target's goal cells on another view of the map, given the robot's reach field
-        on it: an object's approach cells are those reachable and in sight on that view."""
-        o = self.objects.get(target.object_id) if target.object_id is not None else None
-        if o is None:
-            return lambda _grids, _reach: target.goal_mask
-        p = self.config.planner
-
-        def on(grids: OccupancyGrids, reach: np.ndarray) -> np.ndarray:
-            return object_target(
-                grids, o, target.mode, p.approach_m, np.isfinite(reach), p.own_margin_m
-            ).goal_mask
-
-        return on
 
     def _loosen_map(self) -> bool:
         """One more way out when nothing is reachable: first forget the videos' obstacles

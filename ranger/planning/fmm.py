@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -190,36 +189,6 @@ class FMMPlanner:
         vals[lr, lc] = 0.0
         full[rs, cs] = vals
         return full
-
-    def shortcut(
-        self,
-        plan: LocalPlan,
-        loose: OccupancyGrids,
-        goal_on: Callable[[OccupancyGrids, np.ndarray], np.ndarray],
-        pose: Pose2D,
-        target_xy: tuple[float, float],
-        ratio: float,
-        margin_m: float,
-    ) -> LocalPlan:
-        """plan, or the plan on `loose` (a view of the same map that keeps fewer obstacles,
-        e.g. OccupancyGrids.with_min_hits) when plan's way is a detour, longer than ratio
-        times the straight line to target_xy plus margin_m (or no way at all), and loose's
-        way is shorter than plan's by that much: ratio * loose + margin_m < plan.
-        goal_on(grids, reach) gives the goal cells on a map, given the robot's reach field
-        on it (an object's approach cells depend on what is reachable and in sight).
-
-        Monocular depth noise, inflated by the body radius, closes doorways: the map then
-        sends the robot a long way round (a toilet 0.8 m away by the true geodesic, 10 m by
-        the map) while one that takes more points per obstacle cell keeps the door open. A
-        real obstacle on that way is bumped into and marked, which every view keeps."""
-        straight = math.hypot(target_xy[0] - pose.x_m, target_xy[1] - pose.y_m)
-        if plan.reached or plan.distance_m <= ratio * straight + margin_m:
-            return plan
-        reach = self.reach_field(loose, pose)
-        alt = self.plan(loose, goal_on(loose, reach), pose, reach)
-        if alt.action is None or ratio * alt.distance_m + margin_m >= plan.distance_m:
-            return plan
-        return alt
 
     def plan(
         self, grids: OccupancyGrids, goal: np.ndarray, pose: Pose2D, reach: np.ndarray | None = None
