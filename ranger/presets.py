@@ -102,7 +102,7 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
     depth sensor: a thicker floor band, more hits per obstacle cell, a shorter range (depth
     error grows with the square of the distance), a detection's points kept near its median
     depth, and objects (mapped from the near surface that monocular depth sees) approached
-    a bit closer (0.6 m; privileged's 0.8 m, tried with two other changes, stopped 2 of 31
+    a bit closer (0.6 m; privileged's 0.8 m, tried with three other changes, stopped 2 of 31
     episodes short of the success range, the arrival check by the foot notwithstanding);
     detections with too little trusted depth (turning in place gives none) are placed by
     where they touch the floor. floor_scan: the floor seen in each image column also maps
