@@ -200,7 +200,7 @@ def foot_ahead(
         bearing = config.own_foot_bearing_rad if own else config.foot_bearing_rad
         if r > config.max_range_m or dx * hx + dy * hy < r * math.cos(bearing):
             continue
-        key = (f.step, int(f.object_id == object_id), -r)
+        key = (f.step, int(own), -r)
         if best is None or key > best:
             best = key
     return None if best is None else -best[2]
