@@ -334,6 +334,7 @@ class Navigator:
         self._closing_steps = 0
         self._close_key: str | None = None
         self._close_rounds = 0
+        self._close_confirmed = False  # the latest look saw the target's foot in range
         self._scan_turns = 0
         self._parallax_moves = 0
         self._parallax_turns = 0
@@ -999,6 +1000,13 @@ class Navigator:
             step = self._close_in(pose, o, target.key)
             if step is not None:
                 return step
+            if (
+                target.mode == Mode.GOAL
+                and not self._close_confirmed
+                and self.planner.approach_closer(o.id)
+            ):
+                self._close_key = None  # the closer arrival gets its own looks
+                return None
         if target.mode == Mode.NAVIGATE or (
             target.mode == Mode.GOAL and (o is None or not o.unverified)
         ):
@@ -1027,6 +1035,7 @@ class Navigator:
         c = self.config.contact
         if key != self._close_key:
             self._close_key, self._close_rounds, self._closing_steps = key, 0, 0
+            self._close_confirmed = False
         if self._closing_steps > 0:
             if pose.pitch_rad < -0.1:
                 return Action.LOOK_UP
@@ -1045,6 +1054,7 @@ class Navigator:
             self._close_rounds += 1
             return Action.LOOK_DOWN
         foot = foot_ahead(self._feet, pose.x_m, pose.y_m, pose.yaw_rad, o.id, o.label, c)
+        self._close_confirmed = foot is not None and foot <= c.close_in_m
         if foot is not None and foot > c.close_in_m:
             self._closing_steps = math.ceil((foot - c.close_in_m) / c.forward_step_m)
             return Action.LOOK_UP

@@ -101,11 +101,12 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
     """A navigator configuration for RGB-only geometry. Monocular depth is noisier than a
     depth sensor: a thicker floor band, more hits per obstacle cell, a shorter range (depth
     error grows with the square of the distance), a detection's points kept near its median
-    depth, and objects (mapped from the near surface that monocular depth sees) approached
-    a bit closer (0.6 m; privileged's 0.8 m, tried with three other changes, stopped 2 of 31
-    episodes short of the success range, the arrival check by the foot notwithstanding);
-    detections with too little trusted depth (turning in place gives none) are placed by
-    where they touch the floor. floor_scan: the floor seen in each image column also maps
+    depth, an arrival at an object checked by its foot (see ground_contact) and, when the
+    foot does not confirm it, the object approached closer (0.6 m instead of 0.8 m: objects
+    are mapped from the near surface that monocular depth sees; 0.8 m alone, tried with
+    three other changes, stopped 2 of 31 episodes short of the success range); detections
+    with too little trusted depth (turning in place gives none) are placed by where they
+    touch the floor. floor_scan: the floor seen in each image column also maps
     free space and obstacles' feet (needs a floor segmenter, which the simulator's semantic
     sensor has and the model presets do not yet); depth then maps obstacles only up to 3 m,
     and not on floor that the scans saw free far more often than depth put points there
@@ -134,7 +135,7 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
         # placed on it (a bed's top, a sofa's back): those must not hide it from the approach
         planner=replace(
             nav.planner,
-            approach_m=0.6,
+            approach_closer_m=0.6,
             own_margin_m=0.3 if floor_scan else nav.planner.own_margin_m,
         ),
         # views of one object placed up to ~0.3 m apart (depth and pose error) are one object

@@ -595,3 +595,25 @@ def test_subgoal_ahead_on_a_speckled_map() -> None:
                 near.append(math.dist((x, y), plan.subgoal_xy))
     assert len(near) >= 25
     assert min(near) >= 0.2
+
+
+def test_an_unconfirmed_arrival_approaches_closer() -> None:
+    """An object whose foot did not confirm the arrival (monocular depth maps its near
+    surface, or bled in front of it) is approached to approach_closer_m from then on, once."""
+    g = _grids()
+    _room(g)
+    pts = np.array([[1.0, 0.0, 0.4], [1.0, 0.05, 0.4]])
+    goal = _object(pts, np.array([1.0, 0.0], np.float32), 0.9, oid=3)
+    planner = HierarchicalPlanner(PlannerConfig(approach_m=0.8, approach_closer_m=0.5))
+
+    def way() -> float:
+        ctx = _ctx(g, [goal])
+        t = planner.select(ctx)
+        assert t is not None and t.mode == Mode.GOAL and t.object_id == 3
+        return float(ctx.reach[t.goal_mask].min())
+
+    far = way()
+    assert planner.approach_closer(3) and not planner.approach_closer(3)
+    assert way() == pytest.approx(far + 0.3, abs=0.08)
+    # without a closer distance there is no second stage
+    assert not HierarchicalPlanner(PlannerConfig()).approach_closer(3)

@@ -51,7 +51,8 @@ class PlannerConfig:
     observations before a candidate can be rejected as a false positive; match_margin /
     match_min: an object matches the goal when its similarity to the goal is within
     match_margin of the best vocabulary match and at least match_min; approach_m: stop
-    distance from the object's points; budget_steps (+ budget_steps_per_m per meter of path
+    distance from the object's points; approach_closer_m: the distance for an object whose
+    arrival its foot did not confirm (see HierarchicalPlanner.approach_closer; None: none); budget_steps (+ budget_steps_per_m per meter of path
     when it is chosen): steps before an unreached target is blacklisted (a goal 10 m away
     that a video showed needs more than one a room away); distance_weight: value lost per
     meter of travel; hysteresis: score margin a new frontier needs to replace the current
@@ -71,6 +72,7 @@ class PlannerConfig:
     match_margin: float = 0.1
     match_min: float = 0.45
     approach_m: float = 0.8
+    approach_closer_m: float | None = None
     budget_steps: int = 80
     budget_steps_per_m: float = 6.0
     retry_near_m: float = 1.5
@@ -227,10 +229,12 @@ class HierarchicalPlanner:
     _best_distance: float = math.inf
     _last_progress: int = 0
     _banned_xy: list[tuple[float, float]] = field(default_factory=list)
+    _closer: set[int] = field(default_factory=set)
 
     def reset(self) -> None:
         self.blacklist.clear()
         self._banned_xy.clear()
+        self._closer.clear()
         self._current = None
         self._since = 0
         self._budget = math.inf
@@ -268,9 +272,20 @@ class HierarchicalPlanner:
                 self._banned_xy.append(self._current.xy)  # the whole neighbourhood, not one cell
             self._current = None
 
+    def approach_closer(self, object_id: int) -> bool:
+        """From now on approach this object to approach_closer_m: the robot arrived by the
+        map, and the object's foot did not confirm that it is in range (not seen, or the
+        step toward it refused). False when there is no closer distance or it is in use."""
+        if self.config.approach_closer_m is None or object_id in self._closer:
+            return False
+        self._closer.add(object_id)
+        return True
+
     def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
         c = self.config
-        t = object_target(ctx.grids, o, mode, c.approach_m, ctx.reachable, c.own_margin_m)
+        near = c.approach_closer_m if o.id in self._closer else None
+        approach = c.approach_m if near is None else near
+        t = object_target(ctx.grids, o, mode, approach, ctx.reachable, c.own_margin_m)
         d = ctx.reach[t.goal_mask]
         if d.size == 0 or not np.isfinite(d).any():
             return None
