@@ -52,20 +52,21 @@ class PlannerConfig:
     match_min: an object matches the goal when its similarity to the goal is within
     match_margin of the best vocabulary match and at least match_min; approach_m: stop
     distance from the object's points; approach_closer_m: the distance for an object whose
-    arrival its foot did not confirm (see HierarchicalPlanner.approach_closer; None: none); budget_steps (+ budget_steps_per_m per meter of path
-    when it is chosen): steps before an unreached target is blacklisted (a goal 10 m away
-    that a video showed needs more than one a room away); distance_weight: value lost per
-    meter of travel; hysteresis: score margin a new frontier needs to replace the current
-    one; frontier_visited_m: frontiers this close to the robot are being explored already;
-    stall_steps: steps without getting 0.25 m closer before a target is given up; detour_m:
-    a path that grows by more than this (meters) restarts that count from the new length;
-    ban_radius_m: frontiers this close to a banned one are banned too; retry_near_m: an
-    object given up for want of progress is tried again when it is detected within this path
-    distance; own_margin_m: obstacles this close to an object's points are its own and do
-    not hide it from an approach cell (a floor scan maps an object's foot apart from the
-    points depth gave it); object_hysteresis_m: path meters another matching object must be
-    nearer by to replace the object being approached (two fragments of one bed took turns as
-    the goal until both failed verification)."""
+    arrival its foot did not confirm (see HierarchicalPlanner.approach_closer; None: none);
+    budget_steps (+ budget_steps_per_m per meter of path when it is chosen): steps before an
+    unreached target is blacklisted (a goal 10 m away that a video showed needs more than
+    one a room away); distance_weight: value lost per meter of travel; hysteresis: score
+    margin a new frontier needs to replace the current one; frontier_visited_m: frontiers
+    this close to the robot are being explored already; stall_steps: steps without getting
+    0.25 m closer before a target is given up; detour_m: a path that grows by more than this
+    (meters) restarts that count from the new length; ban_radius_m: frontiers this close to
+    a banned one are banned too; retry_near_m: an object given up for want of progress is
+    tried again when it is detected within this path distance; own_margin_m: obstacles this
+    close to an object's points are its own and do not hide it from an approach cell (a
+    floor scan maps an object's foot apart from the points depth gave it);
+    object_hysteresis_m: path meters another matching object must be nearer by to replace
+    the object being approached (two fragments of one bed took turns as the goal until both
+    failed verification)."""
 
     sigma_obj: float = 0.7
     tau_obs: int = 4
