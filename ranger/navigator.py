@@ -920,6 +920,11 @@ class Navigator:
                 act = self._arrived(pose, target)
                 if act is not None:
                     return act, target, target.mode.value
+                if goal_emb is None:
+                    # a fixed object to approach closer (approach_closer): its new target
+                    fixed_target = self._fixed_target(fixed)
+                    include = fixed_target.goal_mask if fixed_target is not None else None
+                    reach = self.local.reach_field(g, pose, include=include)
                 continue
             if plan.action == Action.MOVE_FORWARD and self._blocked_in_row >= 3:
                 # the map says free but the robot keeps bumping: give this target up
@@ -1000,11 +1005,7 @@ class Navigator:
             step = self._close_in(pose, o, target.key)
             if step is not None:
                 return step
-            if (
-                target.mode == Mode.GOAL
-                and not self._close_confirmed
-                and self.planner.approach_closer(o.id)
-            ):
+            if not self._close_confirmed and self.planner.approach_closer(o.id):
                 self._close_key = None  # the closer arrival gets its own looks
                 return None
         if target.mode == Mode.NAVIGATE or (
@@ -1102,7 +1103,7 @@ class Navigator:
                 self.grids,
                 o,
                 Mode.NAVIGATE,
-                self.config.planner.approach_m,
+                self.planner.approach_distance_m(o.id),
                 self.local.standable(self.grids),
                 self.config.planner.own_margin_m,
             )

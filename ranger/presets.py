@@ -106,10 +106,10 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
     are mapped from the near surface that monocular depth sees; 0.8 m alone, tried with
     three other changes, stopped 2 of 31 episodes short of the success range); detections
     with too little trusted depth (turning in place gives none) are placed by where they
-    touch the floor. floor_scan: the floor seen in each image column also maps
-    free space and obstacles' feet (needs a floor segmenter, which the simulator's semantic
-    sensor has and the model presets do not yet); depth then maps obstacles only up to 3 m,
-    and not on floor that the scans saw free far more often than depth put points there
+    touch the floor. floor_scan: the floor seen in each image column also maps free space
+    and obstacles' feet (needs a floor segmenter, which the simulator's semantic sensor has
+    and the model presets do not yet); depth then maps obstacles only up to 3 m, and not on
+    floor that the scans saw free far more often than depth put points there
     (GridConfig.floor_veto)."""
     return replace(
         nav,

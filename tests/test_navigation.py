@@ -373,3 +373,34 @@ def test_an_rgb_robot_closes_in_when_the_foot_is_farther_than_the_map(
         assert res.reason == StopReason.REACHED
         gaps[enabled] = gap_m(env)
     assert gaps[True] < gaps[False] - 0.2, gaps
+
+
+def test_go_to_an_object_approaches_closer_when_its_foot_did_not_confirm(
+    world: SimWorld, text: MiniLMTextEncoder
+) -> None:
+    """Regression: go_to(object) on an RGB preset built its goal at approach_m (0.8 m) with
+    no second stage, so an arrival that its foot did not confirm stopped 0.8 m away; find()
+    went on to approach_closer_m. Both now take the planner's approach distance."""
+    bed = world.scene.objects_of("bed")[0]
+    start = look_at_object(world, bed, 2.4, 3.5)
+    assert start is not None
+    start = replace(start, pitch_rad=0.0)
+    preset = get_preset("rgb")
+    stops = {}
+    for closer in (0.45, None):  # nearer than rgb's 0.6 m: one step more from here
+        env = SimEnv(world, seed=0)
+        env.reset(start)
+        nav = build_sim_navigator(preset, env, text, seed=0)
+        # no looks at the foot: every arrival goes unconfirmed
+        nav.config = replace(
+            nav.config,
+            contact=replace(nav.config.contact, max_close_rounds=0),
+            planner=replace(nav.config.planner, approach_closer_m=closer),
+        )
+        nav.planner.config = nav.config.planner
+        nav.look()
+        (obj,) = [o for o in nav.objects if o.label == "bed"]
+        res = nav.go_to(obj.id, 60)
+        assert res.reason == StopReason.REACHED and res.distance_m is not None
+        stops[closer] = res.distance_m
+    assert stops[0.45] < stops[None] - 0.15, stops

@@ -282,11 +282,17 @@ class HierarchicalPlanner:
         self._closer.add(object_id)
         return True
 
-    def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
+    def approach_distance_m(self, object_id: int) -> float:
+        """How near to approach an object's points (m): approach_closer_m once its arrival
+        went unconfirmed (approach_closer), else approach_m."""
         c = self.config
-        near = c.approach_closer_m if o.id in self._closer else None
-        approach = c.approach_m if near is None else near
-        t = object_target(ctx.grids, o, mode, approach, ctx.reachable, c.own_margin_m)
+        if c.approach_closer_m is not None and object_id in self._closer:
+            return c.approach_closer_m
+        return c.approach_m
+
+    def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
+        approach = self.approach_distance_m(o.id)
+        t = object_target(ctx.grids, o, mode, approach, ctx.reachable, self.config.own_margin_m)
         d = ctx.reach[t.goal_mask]
         if d.size == 0 or not np.isfinite(d).any():
             return None
