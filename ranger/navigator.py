@@ -61,7 +61,6 @@ from ranger.planning.high_level import (
     PlannerConfig,
     Target,
     disk_mask,
-    object_target,
 )
 
 
@@ -1099,13 +1098,8 @@ class Navigator:
             o = self.objects.get(fixed)
             if o is None:
                 return None
-            return object_target(
-                self.grids,
-                o,
-                Mode.NAVIGATE,
-                self.planner.approach_distance_m(o.id),
-                self.local.standable(self.grids),
-                self.config.planner.own_margin_m,
+            return self.planner.target_for(
+                self.grids, o, Mode.NAVIGATE, self.local.standable(self.grids)
             )
         return None
 

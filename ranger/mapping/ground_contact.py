@@ -190,6 +190,7 @@ def foot_ahead(
     seen a step or two before. feet should hold the last foot_memory_steps steps."""
     best: tuple[int, int, float] | None = None
     hx, hy = math.cos(yaw_rad), math.sin(yaw_rad)
+    own_cos, label_cos = math.cos(config.own_foot_bearing_rad), math.cos(config.foot_bearing_rad)
     for f in feet:
         own = f.object_id == object_id
         if not own and f.label != label:
@@ -197,8 +198,7 @@ def foot_ahead(
         dx, dy = f.xy_m[0] - x_m, f.xy_m[1] - y_m
         r = math.hypot(dx, dy)
         # within the bearing of the heading: the cosine of the angle to it is larger
-        bearing = config.own_foot_bearing_rad if own else config.foot_bearing_rad
-        if r > config.max_range_m or dx * hx + dy * hy < r * math.cos(bearing):
+        if r > config.max_range_m or dx * hx + dy * hy < r * (own_cos if own else label_cos):
             continue
         key = (f.step, int(own), -r)
         if best is None or key > best:

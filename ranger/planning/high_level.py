@@ -290,9 +290,16 @@ class HierarchicalPlanner:
             return c.approach_closer_m
         return c.approach_m
 
-    def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
+    def target_for(
+        self, grids: OccupancyGrids, o: MappedObject, mode: Mode, standable: np.ndarray
+    ) -> Target:
+        """The target for approaching an object (see object_target), at
+        approach_distance_m of its points: for find()'s choices and go_to's alike."""
         approach = self.approach_distance_m(o.id)
-        t = object_target(ctx.grids, o, mode, approach, ctx.reachable, self.config.own_margin_m)
+        return object_target(grids, o, mode, approach, standable, self.config.own_margin_m)
+
+    def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
+        t = self.target_for(ctx.grids, o, mode, ctx.reachable)
         d = ctx.reach[t.goal_mask]
         if d.size == 0 or not np.isfinite(d).any():
             return None
