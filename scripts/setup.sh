@@ -40,7 +40,7 @@ if [ ! -f "$node_stamp" ] || [ "$(cat "$node_stamp")" != "$NODE_PINS" ]; then
 fi
 
 stamp="$VENV/.ranger-setup-stamp"
-want="$(sha256sum pyproject.toml scripts/setup.sh | sha256sum | cut -c1-16)"
+want="$(sha256sum pyproject.toml scripts/setup.sh scripts/constraints.txt | sha256sum | cut -c1-16)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
   exit 0
 fi
@@ -50,5 +50,6 @@ if ! "$VPY" -c 'import torch' 2>/dev/null; then
   "$VPY" -m pip install -q "$TORCH_PIN" >&2
 fi
 echo "[setup] installing ranger-mcp and its dependencies" >&2
-"$VPY" -m pip install -q -e ".[dev]" >&2
+# the versions the README's figures were measured with (see scripts/constraints.txt)
+"$VPY" -m pip install -q -c scripts/constraints.txt -e ".[dev]" >&2
 echo "$want" > "$stamp"
