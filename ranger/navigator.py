@@ -331,6 +331,7 @@ class Navigator:
         #: floor contacts seen in the last few steps (the arrival check goes by them)
         self._feet: list[SeenFoot] = []
         self._closing_steps = 0
+        self._closing_xy: tuple[float, float] = (0.0, 0.0)  # the foot those steps go to
         self._close_key: str | None = None
         self._close_rounds = 0
         self._close_confirmed = False  # the latest look saw the target's foot in range
@@ -993,7 +994,9 @@ class Navigator:
             return None
         tol = math.radians(25)
         turn = turn_toward(pose, target.xy[0], target.xy[1], tol)
-        if turn is not None:
+        # closing in on the target's foot faces the foot, which may lie off its mapped centre
+        closing = target.key == self._close_key and self._closing_steps > 0
+        if turn is not None and not closing:
             return turn
         o = self.objects.get(target.object_id) if target.object_id is not None else None
         if (
@@ -1027,8 +1030,9 @@ class Navigator:
         """Arrived by the map: check the distance by the object's foot. Monocular depth that
         bled in front of an object (or a stand-in placed from afar) puts it too near, and
         level, a foot closer than ~1.4 m is below the image. So: look down; if the foot is
-        farther than close_in_m, look up and step forward the steps that distance takes
-        (level, where tracking sees the steps), unless the body would touch a mapped
+        farther than close_in_m, look up, face it (it may lie off the object's mapped centre)
+        and step forward the steps that distance takes (level, where tracking sees the
+        steps), unless the body would touch a mapped
         obstacle one step ahead; then look again (max_close_rounds looks per target). The
         foot is the latest seen ahead of the target or of its label (foot_ahead). None:
         stop here."""
@@ -1039,6 +1043,10 @@ class Navigator:
         if self._closing_steps > 0:
             if pose.pitch_rad < -0.1:
                 return Action.LOOK_UP
+            if c.face_foot_rad is not None:
+                turn = turn_toward(pose, *self._closing_xy, c.face_foot_rad)
+                if turn is not None:
+                    return turn
             assert self.grids is not None
             r, col = self.grids.to_cell(
                 pose.x_m + c.forward_step_m * math.cos(pose.yaw_rad),
@@ -1054,9 +1062,14 @@ class Navigator:
             self._close_rounds += 1
             return Action.LOOK_DOWN
         foot = foot_ahead(self._feet, pose.x_m, pose.y_m, pose.yaw_rad, o.id, o.label, c)
-        self._close_confirmed = foot is not None and foot <= c.close_in_m
-        if foot is not None and foot > c.close_in_m:
-            self._closing_steps = math.ceil((foot - c.close_in_m) / c.forward_step_m)
+        if foot is None:
+            self._close_confirmed = False
+            return None
+        range_m = math.hypot(foot.xy_m[0] - pose.x_m, foot.xy_m[1] - pose.y_m)
+        self._close_confirmed = range_m <= c.close_in_m
+        if range_m > c.close_in_m:
+            self._closing_steps = math.ceil((range_m - c.close_in_m) / c.forward_step_m)
+            self._closing_xy = foot.xy_m
             return Action.LOOK_UP
         return None
 

@@ -173,7 +173,8 @@ def test_the_arrival_check_goes_by_the_latest_foot_seen_ahead() -> None:
         return SeenFoot(oid, label, (x, y), step)
 
     def ahead(feet: list[SeenFoot]) -> float | None:
-        return foot_ahead(feet, 0.0, 0.0, 0.0, 2, "bed", c)  # at the origin facing +x
+        f = foot_ahead(feet, 0.0, 0.0, 0.0, 2, "bed", c)  # at the origin facing +x
+        return None if f is None else math.hypot(*f.xy_m)
 
     assert ahead([]) is None
     # seen two steps ago, not in the latest picture: its distance from here
@@ -200,7 +201,7 @@ def test_the_arrival_check_counts_the_targets_foot_at_the_edge_of_the_picture() 
     near = (0.79 * math.cos(yaw + math.radians(36.0)), 0.79 * math.sin(yaw + math.radians(36.0)))
     far = (1.56 * math.cos(yaw), 1.56 * math.sin(yaw))
     feet = [SeenFoot(1, "sofa", far, 22), SeenFoot(1, "sofa", near, 23)]
-    assert foot_ahead(feet, 0.0, 0.0, yaw, 1, "sofa", c) == pytest.approx(0.79)
+    assert foot_ahead(feet, 0.0, 0.0, yaw, 1, "sofa", c) is feet[1]
     # beside the robot (out of the picture) it is still not the target's
     side = (0.79 * math.cos(yaw + math.radians(60.0)), 0.79 * math.sin(yaw + math.radians(60.0)))
     assert foot_ahead([SeenFoot(1, "sofa", side, 23)], 0.0, 0.0, yaw, 1, "sofa", c) is None

@@ -42,7 +42,9 @@ class GroundContactConfig:
     close_in_m / forward_step_m / max_close_rounds: a robot that reached an object by the
     map looks down at it and, when it sees its floor contact farther than close_in_m, steps
     forward (forward_step_m a step) until it is about that far; at most max_close_rounds
-    looks per target; foot_memory_steps / foot_bearing_rad: the contact it goes by is the
+    looks per target; face_foot_rad: before those steps, turn to the contact when it lies
+    more than this off the heading (half a 30-degree turn; None: step along the heading, which
+    passes a contact seen off to the side); foot_memory_steps / foot_bearing_rad: the contact it goes by is the
     latest one seen in the last foot_memory_steps steps within foot_bearing_rad of its
     heading, of the target or of anything detected with the target's label, or within
     own_foot_bearing_rad for the target's own (wider than half the camera's field of view,
@@ -64,6 +66,7 @@ class GroundContactConfig:
     close_in_m: float = 0.9
     forward_step_m: float = 0.25
     max_close_rounds: int = 2
+    face_foot_rad: float | None = math.radians(15.0)
     foot_memory_steps: int = 8
     foot_bearing_rad: float = math.radians(35.0)
     own_foot_bearing_rad: float = math.radians(45.0)
@@ -179,16 +182,16 @@ def foot_ahead(
     object_id: int,
     label: str,
     config: GroundContactConfig,
-) -> float | None:
-    """Horizontal range (meters) from (x_m, y_m) to the target's floor contact: the latest
-    seen within max_range_m, of object_id within own_foot_bearing_rad of yaw_rad or of a
-    detection labelled label within foot_bearing_rad (the nearest of those); None when
-    there is none.
+) -> SeenFoot | None:
+    """The target's floor contact as seen from (x_m, y_m): the latest seen within
+    max_range_m, of object_id within own_foot_bearing_rad of yaw_rad or of a detection
+    labelled label within foot_bearing_rad (the nearest of those); None when there is none.
 
     Depth and pose error can map the object away from where it is seen, so that a look at it
     from near by starts another object; and the look down may miss it, after its foot was
     seen a step or two before. feet should hold the last foot_memory_steps steps."""
     best: tuple[int, int, float] | None = None
+    found: SeenFoot | None = None
     hx, hy = math.cos(yaw_rad), math.sin(yaw_rad)
     own_cos, label_cos = math.cos(config.own_foot_bearing_rad), math.cos(config.foot_bearing_rad)
     for f in feet:
@@ -202,8 +205,8 @@ def foot_ahead(
             continue
         key = (f.step, int(own), -r)
         if best is None or key > best:
-            best = key
-    return None if best is None else -best[2]
+            best, found = key, f
+    return found
 
 
 def stand_on_floor(
