@@ -14,6 +14,7 @@ from ranger.envs.base import Action
 from ranger.envs.sim.agent import AgentState
 from ranger.envs.sim.config import CameraConfig, SimConfig
 from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.envs.sim.scene import SceneObject
 from ranger.envs.sim.views import look_at_object
 from ranger.eval.runner import EvalConfig, format_table, run_eval
 from ranger.mapping.object_map import ObjectObservation
@@ -336,23 +337,29 @@ def test_an_rgb_start_maps_what_it_sees_by_its_floor_contact(
         assert math.hypot(dx, dy) > 1.0
 
 
+def _level_view_of_bed(world: SimWorld) -> tuple[SceneObject, AgentState]:
+    """The world's first bed and a level start 2.4-3.5 m from it that sees it."""
+    bed = world.scene.objects_of("bed")[0]
+    start = look_at_object(world, bed, 2.4, 3.5)
+    assert start is not None
+    return bed, replace(start, pitch_rad=0.0)
+
+
+def _gap_m(obj: SceneObject, env: SimEnv) -> float:
+    """Distance (meters) from the robot's true position to the object's footprint box."""
+    st = env.privileged.state
+    lo, hi = obj.bbox_min[:2], obj.bbox_max[:2]
+    xy = np.array([st.x_m, st.y_m])
+    return float(np.hypot(*np.maximum(np.maximum(lo - xy, xy - hi), 0.0)))
+
+
 def test_an_rgb_robot_closes_in_when_the_foot_is_farther_than_the_map(
     world: SimWorld, text: MiniLMTextEncoder
 ) -> None:
     """Monocular depth that bled in front of an object makes the map put it too near, and
     the robot stopped short (a bed 0.3-0.9 m beyond reach). Arrived by the map, it now looks
     down at the object's floor contact and steps up to it."""
-    bed = world.scene.objects_of("bed")[0]
-    start = look_at_object(world, bed, 2.4, 3.5)
-    assert start is not None
-    start = replace(start, pitch_rad=0.0)
-
-    def gap_m(nav_env: SimEnv) -> float:
-        st = nav_env.privileged.state
-        lo, hi = bed.bbox_min[:2], bed.bbox_max[:2]
-        xy = np.array([st.x_m, st.y_m])
-        d = np.maximum(np.maximum(lo - xy, xy - hi), 0.0)
-        return float(np.hypot(*d))
+    bed, start = _level_view_of_bed(world)
 
     gaps = {}
     preset = get_preset("rgb")
@@ -371,7 +378,7 @@ def test_an_rgb_robot_closes_in_when_the_foot_is_farther_than_the_map(
             on.config = replace(on.config, contact=replace(on.config.contact, enabled=False))
         res = on.go_to(obj.id, 40)
         assert res.reason == StopReason.REACHED
-        gaps[enabled] = gap_m(env)
+        gaps[enabled] = _gap_m(bed, env)
     assert gaps[True] < gaps[False] - 0.2, gaps
 
 
@@ -381,10 +388,7 @@ def test_go_to_an_object_approaches_closer_when_its_foot_did_not_confirm(
     """Regression: go_to(object) on an RGB preset built its goal at approach_m (0.8 m) with
     no second stage, so an arrival that its foot did not confirm stopped 0.8 m away; find()
     went on to approach_closer_m. Both now take the planner's approach distance."""
-    bed = world.scene.objects_of("bed")[0]
-    start = look_at_object(world, bed, 2.4, 3.5)
-    assert start is not None
-    start = replace(start, pitch_rad=0.0)
+    _, start = _level_view_of_bed(world)
     preset = get_preset("rgb")
     stops = {}
     for closer in (0.45, None):  # nearer than rgb's 0.6 m: one step more from here
@@ -413,17 +417,7 @@ def test_an_rgb_robot_faces_the_foot_it_closes_in_on(
     centre, while the foot that sent them could lie up to 45 degrees aside (depth and pose
     error map an object off where it stands), so the steps passed the object. The robot now
     turns to the foot first."""
-    bed = world.scene.objects_of("bed")[0]
-    start = look_at_object(world, bed, 2.4, 3.5)
-    assert start is not None
-    start = replace(start, pitch_rad=0.0)
-
-    def gap_m(nav_env: SimEnv) -> float:
-        st = nav_env.privileged.state
-        lo, hi = bed.bbox_min[:2], bed.bbox_max[:2]
-        xy = np.array([st.x_m, st.y_m])
-        d = np.maximum(np.maximum(lo - xy, xy - hi), 0.0)
-        return float(np.hypot(*d))
+    bed, start = _level_view_of_bed(world)
 
     gaps = {}
     preset = get_preset("rgb")
@@ -444,5 +438,5 @@ def test_an_rgb_robot_faces_the_foot_it_closes_in_on(
         nav.objects.update([ObjectObservation("bed", 0.9, moved, obj.feature.copy())], nav.steps)
         res = nav.go_to(obj.id, 60)
         assert res.reason == StopReason.REACHED
-        gaps[face] = gap_m(env)
+        gaps[face] = _gap_m(bed, env)
     assert gaps[math.radians(15.0)] < gaps[None] - 0.1, gaps
