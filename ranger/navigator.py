@@ -1032,10 +1032,9 @@ class Navigator:
         level, a foot closer than ~1.4 m is below the image. So: look down; if the foot is
         farther than close_in_m, look up, face it (it may lie off the object's mapped centre)
         and step forward the steps that distance takes (level, where tracking sees the
-        steps), unless the body would touch a mapped
-        obstacle one step ahead; then look again (max_close_rounds looks per target). The
-        foot is the latest seen ahead of the target or of its label (foot_ahead). None:
-        stop here."""
+        steps), unless the body would touch a mapped obstacle one step ahead; then look
+        again (max_close_rounds looks per target). The foot is the latest seen ahead of the
+        target or of its label (foot_ahead). None: stop here."""
         c = self.config.contact
         if key != self._close_key:
             self._close_key, self._close_rounds, self._closing_steps = key, 0, 0

@@ -43,14 +43,14 @@ class GroundContactConfig:
     map looks down at it and, when it sees its floor contact farther than close_in_m, steps
     forward (forward_step_m a step) until it is about that far; at most max_close_rounds
     looks per target; face_foot_rad: before those steps, turn to the contact when it lies
-    more than this off the heading (half a 30-degree turn; None: step along the heading, which
-    passes a contact seen off to the side); foot_memory_steps / foot_bearing_rad: the contact it goes by is the
-    latest one seen in the last foot_memory_steps steps within foot_bearing_rad of its
-    heading, of the target or of anything detected with the target's label, or within
-    own_foot_bearing_rad for the target's own (wider than half the camera's field of view,
-    39.5 degrees in the simulator: a wide object faced at its centre from near by shows its
-    nearest foot at the picture's edge; other detections with its label there are often
-    other things, a picture taken for a tv monitor);
+    more than this off the heading (half a 30-degree turn; None: step along the heading,
+    which passes a contact seen off to the side); foot_memory_steps / foot_bearing_rad: the
+    contact it goes by is the latest one seen in the last foot_memory_steps steps within
+    foot_bearing_rad of its heading, of the target or of anything detected with the target's
+    label, or within own_foot_bearing_rad for the target's own (wider than half the camera's
+    field of view, 39.5 degrees in the simulator: a wide object faced at its centre from
+    near by shows its nearest foot at the picture's edge; other detections with its label
+    there are often other things, a picture taken for a tv monitor);
     depth_contact_ratio / floor_below_frac: a mask with floor below it (at least half of
     its lowest row's columns, within floor_below_frac of the image height) whose depth
     median is under depth_contact_ratio of its contact's depth is placed by the contact
