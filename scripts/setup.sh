@@ -50,6 +50,6 @@ if ! "$VPY" -c 'import torch' 2>/dev/null; then
   "$VPY" -m pip install -q "$TORCH_PIN" >&2
 fi
 echo "[setup] installing ranger-mcp and its dependencies" >&2
-# the versions the README's figures were measured with (see scripts/constraints.txt)
+# the exact versions resolved on 2026-12-21, which that day's figures used (scripts/constraints.txt)
 "$VPY" -m pip install -q -c scripts/constraints.txt -e ".[dev]" >&2
 echo "$want" > "$stamp"
