@@ -14,8 +14,14 @@ import pytest
 
 from ranger.camera import T_world_cam_from_agent
 from ranger.context.access import VideoAccess
-from ranger.context.place import PlaceIndex, frame_transform, planar_of, planar_transform
-from ranger.context.preview import build_prior
+from ranger.context.place import (
+    PlaceIndex,
+    PlaceIndexConfig,
+    frame_transform,
+    planar_of,
+    planar_transform,
+)
+from ranger.context.preview import build_prior, index_views_without_depth
 from ranger.context.prior import PriorMap, absorb_grids
 from ranger.context.video import VideoConfig, VideoError, open_video
 from ranger.envs.sim.agent import AgentState
@@ -263,6 +269,111 @@ def test_a_view_a_meter_back_is_recognised(
             assert abs(math.atan2(err[1, 0], err[0, 0])) < math.radians(3)
             found += 1
     assert found >= 6
+
+
+def test_a_view_with_few_3d_points_is_placed_by_its_essential_matrix(
+    world: SimWorld,
+    tour: tuple[Path, list],  # type: ignore[type-arg]
+) -> None:
+    """An entry whose depth covers only a few of its features (a video's turn in place gets
+    its depths from the map) is still placed: the essential matrix of all matches gives the
+    rotation and the direction of travel, the few 3D points its length. PnP alone places
+    at most one of these views."""
+    _, poses = tour
+    h = world.config.agent.camera_height_m
+    intr = world.renderer.intrinsics
+    index = PlaceIndex(intr)
+    pnp_only = PlaceIndex(intr, PlaceIndexConfig(min_epipolar_matches=10**6))
+    rng = np.random.default_rng(1)
+    views = []
+    for p in poses[len(poses) // 20 :: len(poses) // 20][:16]:
+        x, y = p.x_m - 0.5 * math.cos(p.yaw_rad), p.y_m - 0.5 * math.sin(p.yaw_rad)
+        if not world.navgrid.is_navigable(x, y):
+            continue
+        rgb, T, pm = _view(world, p.x_m, p.y_m, p.yaw_rad)
+        # depth for 6% of the pixels: mostly too few matches with a 3D point for PnP
+        keep = rng.random(pm.confidence.shape) < 0.06
+        e = index.entry(rgb, T, replace(pm, confidence=pm.confidence * keep), h)
+        index.add(e)
+        pnp_only.add(e)
+        views.append(_view(world, x, y, p.yaw_rad + 0.2)[:2])
+    assert len(views) >= 6
+    found = 0
+    assert sum(pnp_only.locate(rgb, h, 0.0) is not None for rgb, _ in views) <= 1
+    for rgb, T in views:
+        pl = index.locate(rgb, h, 0.0)
+        if pl is not None:
+            found += 1
+            err = np.linalg.inv(T) @ pl.T_index_cam
+            assert math.hypot(err[0, 3], err[1, 3]) < 0.2
+            assert abs(math.atan2(err[1, 0], err[0, 0])) < math.radians(3)
+    assert found >= 4
+    other = SimWorld(generate_scene(SceneConfig(seed=7, num_rooms=4)), world.config)
+    rows, cols = np.nonzero(other.navgrid.navigable)
+    for k in rng.choice(len(rows), 10, replace=False):
+        x, y = other.navgrid.to_world(rows[k], cols[k])
+        rgb, _, _ = _view(other, float(x), float(y), float(rng.uniform(-3, 3)))
+        assert index.locate(rgb, h, 0.0) is None
+
+
+def test_a_view_without_depth_takes_the_nearest_map_point_of_each_cell(
+    world: SimWorld,
+    tour: tuple[Path, list],  # type: ignore[type-arg]
+) -> None:
+    h = world.config.agent.camera_height_m
+    index = PlaceIndex(world.renderer.intrinsics)
+    p = tour[1][len(tour[1]) // 3]
+    rgb, T, _ = _view(world, p.x_m, p.y_m, p.yaw_rad)
+    e = index.view(rgb, T, h)
+    assert len(e.features) > 50 and not np.isfinite(e.points_world).any()
+    # map points every 4 px: a wall 5 m ahead, and in the right half a nearer one at 2 m
+    K = index._K
+    w, hh = index._size
+    u, v = np.meshgrid(np.arange(2.0, w, 4.0), np.arange(2.0, hh, 4.0))
+    rays = np.c_[(u.ravel() - K[0, 2]) / K[0, 0], (v.ravel() - K[1, 2]) / K[1, 1], np.ones(u.size)]
+    cam = np.vstack([rays * 5.0, rays[u.ravel() >= w / 2] * 2.0])
+    filled = index.with_points(e, cam @ T[:3, :3].T + T[:3, 3])
+    pc = (filled.points_world - T[:3, 3]) @ T[:3, :3]
+    cell = index.config.zbuffer_cell_px
+    fu = e.features.uv[:, 0]
+    assert np.allclose(pc[fu >= w / 2 + cell, 2], 2.0, atol=1e-6)
+    assert np.allclose(pc[fu < w / 2 - cell, 2], 5.0, atol=1e-6)
+    # each point lies on its feature's ray
+    uv = pc[:, :2] / pc[:, 2:3] * [K[0, 0], K[1, 1]] + K[:2, 2]
+    assert np.isfinite(pc[:, 2]).all()
+    assert np.allclose(uv, e.features.uv, atol=1e-3)
+    # one stray point in a cell is no surface
+    one = index.with_points(e, (rays[:1] * 3.0) @ T[:3, :3].T + T[:3, 3])
+    assert not np.isfinite(one.points_world).any()
+
+
+def test_views_of_a_turn_in_place_get_their_depths_from_the_map(
+    world: SimWorld,
+    tour: tuple[Path, list],  # type: ignore[type-arg]
+) -> None:
+    """Views of a turn in place (no depth of their own) are indexed with depths from the
+    points of views that had some (true depth here), the views' true depths within a few
+    percent; a view the map never saw is left out."""
+    _, poses = tour
+    h = world.config.agent.camera_height_m
+    index = PlaceIndex(world.renderer.intrinsics)
+    p = poses[len(poses) // 2]
+    clouds = []
+    for back in (0.5, 1.0):  # the approach to the turn: views with depth, behind it
+        x, y = p.x_m - back * math.cos(p.yaw_rad), p.y_m - back * math.sin(p.yaw_rad)
+        _, T, pm = _view(world, x, y, p.yaw_rad)
+        clouds.append(pm.confident_world_points(T)[::7])
+    points = np.vstack(clouds)
+    turned = [_view(world, p.x_m, p.y_m, p.yaw_rad + a) for a in (0.0, 0.3, math.pi)]
+    views = [index.view(rgb, T, h) for rgb, T, _ in turned]
+    assert index_views_without_depth(index, views, points) == 2  # not the view behind
+    for e, (_, T, pm) in zip(index.entries, turned, strict=False):
+        pc = (e.points_world - T[:3, 3]) @ T[:3, :3]
+        ok = np.isfinite(pc[:, 2])
+        assert ok.sum() >= index.config.min_inliers
+        uv = e.features.uv[ok].astype(int)
+        true = pm.points_cam[uv[:, 1], uv[:, 0], 2]
+        assert float(np.median(np.abs(pc[ok, 2] - true) / true)) < 0.05
 
 
 def test_a_video_is_indexed_between_its_keyframes(prior: PriorMap) -> None:

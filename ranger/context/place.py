@@ -1,12 +1,14 @@
 """A place index: keyframes with ORB features and metric 3D points, for relocalisation.
 
-A frame is located in the index by image retrieval (a tiny blurred image, as in PTAM)
-followed by geometric verification: ORB matches against the retrieved keyframe's 3D points,
-a RANSAC PnP pose (no initial guess needed), accepted only when enough matches are inliers
+A frame is located in the index by image retrieval (its features vote for the entries that
+hold their nearest descriptors) followed by geometric verification against the retrieved
+keyframe: a RANSAC PnP pose on the matches with a 3D point, or, when too few have one, the
+essential matrix of all matches (rotation and direction of travel) with the few 3D points
+fixing the length. Either is accepted only when enough matches are inliers
 (> attach_inlier_ratio), the camera it implies stands at the expected height, level as
 expected (a wrong match gives a camera in the floor or tilted), and a planar refinement
-agrees. Works with any geometry: the points come from whatever point map the keyframe had.
-"""
+on all matches agrees. Works with any geometry: the points come from whatever point map the
+keyframe had, or, for a view without one (a turn in place), from the map (with_points)."""
 
 from __future__ import annotations
 
@@ -38,7 +40,11 @@ class PlaceIndexConfig:
     vote_features: features per keyframe (and twice as many of the query's) that vote in
     retrieval;
     min_inliers / attach_inlier_ratio: verification thresholds; reprojection_px: PnP
-    inlier threshold (tracking pixels); height_tolerance (a fraction: the map's scale may be
+    inlier threshold (tracking pixels); min_epipolar_matches / epipolar_px: matches a frame
+    needs, and the RANSAC threshold (tracking pixels), to be placed by the essential matrix
+    when too few matches have a 3D point for PnP; baseline_starts_m: where along its
+    direction of travel the refinement starts (the 3D points fix the length);
+    min_scale_points: 3D points that must agree with the refined pose; height_tolerance (a fraction: the map's scale may be
     off by as much) / tilt_tolerance_rad: how far the PnP camera may be from the expected
     height and pitch, and from zero roll;
     min_confidence: point-map confidence a keyframe point needs to be indexed (below the
@@ -50,7 +56,10 @@ class PlaceIndexConfig:
     video_spacing_m / video_spacing_rad: a previewed video's frames between keyframes are
     indexed too when no entry is this close in position or heading (keyframes follow
     tracking, which holds over long straight walks; a robot must recognise any stretch of
-    the video, and views more than about a meter apart rarely match)."""
+    the video, and views more than about a meter apart rarely match);
+    zbuffer_cell_px / zbuffer_range_m: a view tracked without a point map of its own (a
+    turn in place has no baseline for depth) takes its features' depths from the map's
+    points within this range, the nearest in each cell of this size (tracking pixels)."""
 
     tracking_width_px: int = 640
     candidates: int = 4
@@ -61,11 +70,17 @@ class PlaceIndexConfig:
     height_tolerance: float = 0.35
     tilt_tolerance_rad: float = math.radians(8.0)
     min_confidence: float = 1.5
+    min_scale_points: int = 5
+    min_epipolar_matches: int = 30
+    epipolar_px: float = 1.0
+    baseline_starts_m: tuple[float, ...] = (0.3, 0.7, 1.5, 3.0)
     features: FeatureConfig = field(
         default_factory=lambda: FeatureConfig(max_features=2000, levels=8, patch_px=31)
     )
     video_spacing_m: float = 0.5
     video_spacing_rad: float = math.radians(20.0)
+    zbuffer_cell_px: int = 8
+    zbuffer_range_m: float = 8.0
     solver: PoseSolverConfig = field(default_factory=PoseSolverConfig)
 
 
@@ -86,6 +101,39 @@ class PlaceEntry:
         return PlaceEntry(
             self.descriptor, self.features, p, T_new_old @ self.T_world_cam, self.camera_height_m
         )
+
+
+@dataclass(frozen=True, eq=False)
+class _Solution:
+    """A verifier's pose before refinement: starting poses (T_world_cam), the matches it
+    rests on, how far (m) refinement may move it, the keyframe's centre and, for the
+    essential matrix, the direction of travel from it (world, unit; its length unknown)."""
+
+    T_world_cam: list[np.ndarray]
+    support: np.ndarray
+    reach_m: float
+    origin: np.ndarray
+    direction: np.ndarray | None
+
+    def agrees(self, p: PlanarPose, camera_height_m: float, height_tolerance_m: float) -> bool:
+        """Whether the refined pose stays with the solution: within reach_m and 8 degrees of
+        the first start, or, for a direction of travel, on it (15 degrees) at a baseline
+        that keeps the camera's height within height_tolerance_m."""
+        q = Pose2D.from_T_world_cam(self.T_world_cam[0])
+        if abs(wrap(p.yaw_rad - q.yaw_rad)) > math.radians(8):
+            return False
+        if self.direction is None:
+            return math.hypot(p.x_m - q.x_m, p.y_m - q.y_m) <= self.reach_m and (
+                abs(self.T_world_cam[0][2, 3] - camera_height_m) <= height_tolerance_m
+            )
+        d = np.array([p.x_m - self.origin[0], p.y_m - self.origin[1]])
+        b = float(np.linalg.norm(d))
+        if b < 1e-6:
+            return False
+        flat = float(np.linalg.norm(self.direction[:2]))
+        cos = float(d @ self.direction[:2]) / (b * max(flat, 1e-9))
+        climb = b * abs(float(self.direction[2])) / max(flat, 1e-9)
+        return cos > math.cos(math.radians(15)) and climb <= height_tolerance_m
 
 
 @dataclass(frozen=True)
@@ -166,6 +214,45 @@ class PlaceIndex:
         pw[~ok] = np.nan
         return PlaceEntry(global_descriptor(g), feats, pw, T_world_cam.copy(), camera_height_m)
 
+    def view(self, rgb: np.ndarray, T_world_cam: np.ndarray, camera_height_m: float) -> PlaceEntry:
+        """An entry from a frame without depth (every point NaN): see with_points."""
+        g = self._gray(rgb)
+        feats = self._orb(g)
+        nan = np.full((len(feats), 3), np.nan)
+        return PlaceEntry(global_descriptor(g), feats, nan, T_world_cam.copy(), camera_height_m)
+
+    def with_points(self, entry: PlaceEntry, points_world: np.ndarray) -> PlaceEntry:
+        """The entry with each feature's point where its ray meets the map: world points
+        (N, 3, meters) projected into the entry's camera, the nearest of each z-buffer cell
+        (zbuffer_cell_px) that at least two points fall in; NaN where none do. The nearest:
+        a surface in front hides what is behind it, and two: one stray point is no
+        surface."""
+        c = self.config
+        T = entry.T_world_cam
+        pc = (np.asarray(points_world, np.float64) - T[:3, 3]) @ T[:3, :3]
+        pc = pc[(pc[:, 2] > 0.1) & (pc[:, 2] < c.zbuffer_range_m)]
+        K = self._K
+        w, h = self._size
+        cell = c.zbuffer_cell_px
+        gw, gh = -(-w // cell), -(-h // cell)
+        u = pc[:, 0] / pc[:, 2] * K[0, 0] + K[0, 2]
+        v = pc[:, 1] / pc[:, 2] * K[1, 1] + K[1, 2]
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        flat = (v[inside] // cell).astype(int) * gw + (u[inside] // cell).astype(int)
+        depth = np.full(gw * gh, np.inf)
+        np.minimum.at(depth, flat, pc[inside, 2])
+        depth[np.bincount(flat, minlength=gw * gh) < 2] = np.inf
+        uv = entry.features.uv.astype(np.float64)
+        fu = np.clip((uv[:, 0] // cell).astype(int), 0, gw - 1)
+        fv = np.clip((uv[:, 1] // cell).astype(int), 0, gh - 1)
+        d = depth[fv * gw + fu]
+        d[~np.isfinite(d)] = np.nan
+        rays = np.c_[
+            (uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(uv))
+        ]
+        p = (rays * d[:, None]) @ T[:3, :3].T + T[:3, 3]
+        return PlaceEntry(entry.descriptor, entry.features, p, T.copy(), entry.camera_height_m)
+
     def covers(self, T_world_cam: np.ndarray, meters: float, radians: float) -> bool:
         """Whether an entry's camera is within meters and radians (heading) of this pose."""
         p = Pose2D.from_T_world_cam(T_world_cam)
@@ -209,14 +296,14 @@ class PlaceIndex:
         return None
 
     def _vote_bank(self) -> tuple[np.ndarray, np.ndarray]:
-        """Stacked 0/1 bits (float32) of the indexed features that have a 3D point (at most
-        vote_features per entry), and the entry each row belongs to; rebuilt when entries
-        were added."""
+        """Stacked 0/1 bits (float32) of the indexed features (at most vote_features per
+        entry; with or without a 3D point, as the essential matrix places a frame by
+        both), and the entry each row belongs to; rebuilt when entries were added."""
         if self._bank is None or self._bank[0] != len(self.entries):
             rows, owner = [], []
             n = self.config.vote_features
             for k, e in enumerate(self.entries):
-                d = e.features.desc[np.isfinite(e.points_world[:, 0])][:n]
+                d = e.features.desc[:n]
                 rows.append(descriptor_bits(d))
                 owner.append(np.full(len(d), k))
             bits = np.vstack(rows) if rows else np.zeros((0, 256), np.float32)
@@ -247,18 +334,65 @@ class PlaceIndex:
     def _verify(
         self, k: int, feats: Features, camera_height_m: float, pitch_rad: float
     ) -> Placement | None:
+        """Verify entry k against a frame's features: PnP on the matches with a 3D point,
+        else the essential matrix of all matches (a view with depth for only a few of its
+        features, such as one of a turn in place). Either is refined on all matches, the
+        essential matrix from several baseline lengths (the 3D points pick one), and must
+        keep most of its inliers and agree with at least min_scale_points 3D points."""
         c = self.config
         e = self.entries[k]
         i, j = match_global(e.features, feats, c.features.max_hamming, c.features.ratio)
         known = np.isfinite(e.points_world[i, 0])
-        i, j = i[known], j[known]
-        if len(i) < c.min_inliers:
+        T_kf = e.T_world_cam
+        pc = (e.points_world[i].astype(np.float64) - T_kf[:3, 3]) @ T_kf[:3, :3]
+        uv_kf = e.features.uv[i].astype(np.float64)
+        uv = feats.uv[j].astype(np.float64)
+        depth = np.where(known, pc[:, 2], np.nan)
+        matches = MatchSet(T_kf, uv_kf, depth, uv, self._K, np.zeros(len(i), dtype=bool))
+        for solution in (self._pnp(pc, known, uv, T_kf), self._epipolar(known, uv_kf, uv, T_kf)):
+            if solution is None:
+                continue
+            T0 = solution.T_world_cam[0]
+            if (
+                abs(Pose2D.from_T_world_cam(T0).pitch_rad - pitch_rad) > c.tilt_tolerance_rad
+                or abs(float(T0[2, 0])) > math.sin(c.tilt_tolerance_rad)  # roll
+            ):
+                continue  # tilted: the matches agree by accident
+            starts = [Pose2D.from_T_world_cam(T) for T in solution.T_world_cam]
+            guesses = [PlanarPose(q.x_m, q.y_m, q.yaw_rad, pitch_rad) for q in starts]
+            fit = fit_planar_pose(
+                matches,
+                camera_height_m,
+                pitch_rad,
+                guesses[0],
+                np.array([solution.reach_m, solution.reach_m, 0.2]),
+                guesses,
+                c.solver,
+            )
+            # the refined pose keeps most of what the solver found, and the 3D points agree
+            kept = int(fit.inliers[solution.support].sum())
+            if kept < max(c.min_inliers, 0.7 * solution.support.sum()) or (
+                int(fit.inliers[known].sum()) < c.min_scale_points
+            ):
+                continue
+            p = fit.pose
+            if not solution.agrees(p, camera_height_m, c.height_tolerance * camera_height_m):
+                continue
+            return Placement(p.T_world_cam(camera_height_m), p, fit.inlier_count, k)
+        return None
+
+    def _pnp(
+        self, pc: np.ndarray, known: np.ndarray, uv: np.ndarray, T_kf: np.ndarray
+    ) -> _Solution | None:
+        """RANSAC PnP on the matches with a 3D point (keyframe camera coordinates pc)."""
+        c = self.config
+        n = int(known.sum())
+        if n < c.min_inliers:
             return None
-        obj = e.points_world[i].astype(np.float64)
-        img = feats.uv[j].astype(np.float64)
+        obj = pc[known] @ T_kf[:3, :3].T + T_kf[:3, 3]
         ok, rvec, tvec, inl = cv2.solvePnPRansac(
             obj,
-            img,
+            uv[known],
             self._K,
             None,
             iterationsCount=200,
@@ -266,39 +400,38 @@ class PlaceIndex:
             confidence=0.995,
             flags=cv2.SOLVEPNP_EPNP,
         )
-        if not ok or inl is None or len(inl) < max(c.min_inliers, c.attach_inlier_ratio * len(i)):
+        if not ok or inl is None or len(inl) < max(c.min_inliers, c.attach_inlier_ratio * n):
             return None
         R_cam_world, _ = cv2.Rodrigues(rvec)
         T_world_cam = np.eye(4)
         T_world_cam[:3, :3] = R_cam_world.T
         T_world_cam[:3, 3] = (-R_cam_world.T @ tvec).ravel()
-        pnp = Pose2D.from_T_world_cam(T_world_cam)
-        if (
-            abs(T_world_cam[2, 3] - camera_height_m) > c.height_tolerance * camera_height_m
-            or abs(pnp.pitch_rad - pitch_rad) > c.tilt_tolerance_rad
-            or abs(float(T_world_cam[2, 0])) > math.sin(c.tilt_tolerance_rad)  # roll
-        ):
-            return None  # a camera in the floor, or tilted: the matches agree by accident
-        guess = PlanarPose(pnp.x_m, pnp.y_m, pnp.yaw_rad, pitch_rad)
-        sel = inl.ravel()
-        uv_kf = e.features.uv[i[sel]].astype(np.float64)
-        T_kf = e.T_world_cam
-        pc = (obj[sel] - T_kf[:3, 3]) @ T_kf[:3, :3]
-        matches = MatchSet(T_kf, uv_kf, pc[:, 2], img[sel], self._K, np.zeros(len(sel), dtype=bool))
-        fit = fit_planar_pose(
-            matches,
-            camera_height_m,
-            pitch_rad,
-            guess,
-            np.array([0.3, 0.3, 0.2]),
-            [guess],
-            c.solver,
+        support = np.zeros(len(uv), dtype=bool)
+        support[np.flatnonzero(known)[np.asarray(inl, dtype=int).ravel()]] = True
+        return _Solution([T_world_cam], support, 0.3, T_kf[:3, 3], None)
+
+    def _epipolar(
+        self, known: np.ndarray, uv_kf: np.ndarray, uv: np.ndarray, T_kf: np.ndarray
+    ) -> _Solution | None:
+        """The essential matrix of all matches (RANSAC): the rotation and the direction of
+        travel from the keyframe, with starts at baseline_starts_m along it."""
+        c = self.config
+        if len(uv) < c.min_epipolar_matches or known.sum() < c.min_scale_points:
+            return None
+        E, mask = cv2.findEssentialMat(
+            uv_kf, uv, self._K, method=cv2.RANSAC, prob=0.999, threshold=c.epipolar_px
         )
-        if fit.inlier_count < max(c.min_inliers, 0.7 * len(sel)):
+        if E is None or E.shape != (3, 3) or mask is None:
+            return None  # none, or several solutions stacked: too few constraints
+        inl, R, t, _ = cv2.recoverPose(E, uv_kf, uv, self._K, mask=mask.copy())
+        if inl < max(c.min_inliers, c.attach_inlier_ratio * len(uv)):
             return None
-        p = fit.pose
-        if math.hypot(p.x_m - guess.x_m, p.y_m - guess.y_m) > 0.3 or abs(
-            wrap(p.yaw_rad - guess.yaw_rad)
-        ) > math.radians(8):
-            return None
-        return Placement(p.T_world_cam(camera_height_m), p, fit.inlier_count, k)
+        # cam = R kf + t: the camera's centre is at -R^T t in the keyframe's coordinates
+        direction = T_kf[:3, :3] @ (-R.T @ t.ravel())
+        starts = []
+        for b in c.baseline_starts_m:
+            T = np.eye(4)
+            T[:3, :3] = T_kf[:3, :3] @ R.T
+            T[:3, 3] = T_kf[:3, 3] + b * direction
+            starts.append(T)
+        return _Solution(starts, mask.ravel() > 0, 10.0, T_kf[:3, 3], direction)

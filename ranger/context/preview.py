@@ -15,8 +15,11 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import numpy as np
+
 from ranger.camera import CameraIntrinsics
 from ranger.context.attach import AttachReport
+from ranger.context.place import PlaceEntry, PlaceIndex
 from ranger.context.prior import PriorMap
 from ranger.context.video import VideoError, VideoStream
 from ranger.envs.base import Action, Frame
@@ -123,6 +126,7 @@ def build_prior(
             navigator.detector, navigator.segmenter, navigator.embedder, navigator.floor
         )
     nav: Navigator | None = None
+    depthless: PlaceIndex | None = None
     for frame in frames if frames is not None else video:
         if cancel is not None and cancel.is_set():
             raise PreviewCancelled(f"{video.source.name}: preview cancelled")
@@ -139,11 +143,23 @@ def build_prior(
             nav = Navigator.with_perception(
                 _VideoCamera(intr, h), geo, perception, navigator.config, intr
             )
-        nav.ingest(frame)
+        est = nav.ingest(frame)
+        if est.tracking_ok and est.point_map is None:
+            depthless = depthless or PlaceIndex(nav.place_index.intrinsics, nav.config.place)
+            pc = nav.config.place
+            if not any(
+                i.covers(est.T_world_cam, pc.video_spacing_m, pc.video_spacing_rad)
+                for i in (nav.place_index, depthless)
+            ):
+                depthless.add(depthless.view(frame.rgb, est.T_world_cam, h))
         if progress is not None:
             progress(video.frames_read, video.announced)
     if nav is None or nav.grids is None:
         raise VideoError(f"{video.source.name}: no frames could be decoded")
+    points = [kf.points_world for kf in nav.memory if len(kf.points_world)]
+    if depthless is not None and points:
+        # once the whole video is mapped: views after the turn give depth to it too
+        index_views_without_depth(nav.place_index, depthless.entries, np.vstack(points))
     return PriorMap(
         str(video.source),
         nav.grids,
@@ -157,6 +173,22 @@ def build_prior(
         h,
         tuple(nav.trajectory),
     )
+
+
+def index_views_without_depth(
+    index: PlaceIndex, views: Iterable[PlaceEntry], points_world: np.ndarray
+) -> int:
+    """Add views tracked without depth (a turn in place has no baseline: yet a robot that
+    starts near where the video turned sees what those views saw) to the index, each
+    feature's 3D point taken from the map's points (N, 3, meters; PlaceIndex.with_points);
+    a view that gets fewer than min_inliers is left out. Returns how many were added."""
+    added = 0
+    for e in views:
+        filled = index.with_points(e, points_world)
+        if np.isfinite(filled.points_world[:, 0]).sum() >= index.config.min_inliers:
+            index.add(filled)
+            added += 1
+    return added
 
 
 def attach_prior(navigator: Navigator, prior: PriorMap, look: bool = True) -> PreviewResult:
