@@ -94,7 +94,11 @@ class NavigatorSettings:
     cell straight ahead). A wall that a pose error moved off the map is met at an angle,
     and one cell ahead let the planner steer a few degrees aside and bump again, for a
     hundred steps; the whole arc on the first bump sent the robot round a corner it had
-    only clipped."""
+    only clipped;
+    verify_looks: turns an arrival may spend looking for an object it has to verify; one
+    that is not confirmed or rejected by then is given up (an object the map puts beside
+    the robot, but behind a wall, is never in view, and the looks went on until the
+    target's step budget ran out)."""
 
     perceive_every_frame: bool = True
     vocabulary: tuple[str, ...] = ()
@@ -107,6 +111,7 @@ class NavigatorSettings:
     max_mark_clears: int = 3
     stuck_min_hits: tuple[int, ...] = ()
     blocked_arc_deg: float = 0.0
+    verify_looks: int = 16
     seed: int = 0
 
 
@@ -335,6 +340,8 @@ class Navigator:
         self._close_key: str | None = None
         self._close_rounds = 0
         self._close_confirmed = False  # the latest look saw the target's foot in range
+        self._look_key: str | None = None  # the target the verification looks are for
+        self._looks = 0
         self._scan_turns = 0
         self._parallax_moves = 0
         self._parallax_turns = 0
@@ -1019,7 +1026,13 @@ class Navigator:
         # goal) or reject it (blacklisted)
         if o is not None and o.center[2] < 0.45 and pose.pitch_rad > -0.1:
             return Action.LOOK_DOWN
-        if o is not None and o.n_in_view >= self.config.planner.tau_obs * 2:
+        if target.key != self._look_key:
+            self._look_key, self._looks = target.key, 0
+        self._looks += 1
+        if o is not None and (
+            o.n_in_view >= self.config.planner.tau_obs * 2
+            or self._looks > self.config.settings.verify_looks
+        ):
             self.planner.ban(target.key, "not confirmed on arrival")
             if o.unverified:
                 self.objects.remove(o.id)  # a video's object that is not (or no longer) there
