@@ -44,9 +44,9 @@ class PlaceIndexConfig:
     needs, and the RANSAC threshold (tracking pixels), to be placed by the essential matrix
     when too few matches have a 3D point for PnP; baseline_starts_m: where along its
     direction of travel the refinement starts (the 3D points fix the length);
-    min_scale_points: 3D points that must agree with the refined pose; height_tolerance (a fraction: the map's scale may be
-    off by as much) / tilt_tolerance_rad: how far the PnP camera may be from the expected
-    height and pitch, and from zero roll;
+    min_scale_points: 3D points that must agree with the refined pose; height_tolerance
+    (a fraction: the map's scale may be off by as much) / tilt_tolerance_rad: how far the
+    placed camera may be from the expected height and pitch, and from zero roll;
     min_confidence: point-map confidence a keyframe point needs to be indexed (below the
     maps' threshold: RANSAC and the checks reject wrong depths, and more points attach
     more often);
