@@ -178,7 +178,8 @@ class PlaceIndex:
         self._intr = intrinsics
         tw = min(self.config.tracking_width_px, intrinsics.width)
         self._size = (tw, round(intrinsics.height * tw / intrinsics.width))
-        self._K = intrinsics.scaled(*self._size).K
+        self._track = intrinsics.scaled(*self._size)  # the camera at tracking resolution
+        self._K = self._track.K
         self._orb = OrbExtractor(self.config.features)
         self.entries: list[PlaceEntry] = []
         self._bank: tuple[int, np.ndarray, np.ndarray] | None = None
@@ -230,17 +231,15 @@ class PlaceIndex:
         c = self.config
         T = entry.T_world_cam
         pc = (np.asarray(points_world, np.float64) - T[:3, 3]) @ T[:3, :3]
-        pc = pc[(pc[:, 2] > 0.1) & (pc[:, 2] < c.zbuffer_range_m)]
+        pc = pc[self._track.in_image(pc, 0.1) & (pc[:, 2] < c.zbuffer_range_m)]
         K = self._K
         w, h = self._size
         cell = c.zbuffer_cell_px
         gw, gh = -(-w // cell), -(-h // cell)
-        u = pc[:, 0] / pc[:, 2] * K[0, 0] + K[0, 2]
-        v = pc[:, 1] / pc[:, 2] * K[1, 1] + K[1, 2]
-        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        flat = (v[inside] // cell).astype(int) * gw + (u[inside] // cell).astype(int)
+        puv = self._track.project(pc)
+        flat = (puv[:, 1] // cell).astype(int) * gw + (puv[:, 0] // cell).astype(int)
         depth = np.full(gw * gh, np.inf)
-        np.minimum.at(depth, flat, pc[inside, 2])
+        np.minimum.at(depth, flat, pc[:, 2])
         depth[np.bincount(flat, minlength=gw * gh) < 2] = np.inf
         uv = entry.features.uv.astype(np.float64)
         fu = np.clip((uv[:, 0] // cell).astype(int), 0, gw - 1)
