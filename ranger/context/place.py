@@ -343,12 +343,13 @@ class PlaceIndex:
         i, j = match_global(e.features, feats, c.features.max_hamming, c.features.ratio)
         known = np.isfinite(e.points_world[i, 0])
         T_kf = e.T_world_cam
-        pc = (e.points_world[i].astype(np.float64) - T_kf[:3, 3]) @ T_kf[:3, :3]
+        pw = e.points_world[i].astype(np.float64)
+        pc = (pw - T_kf[:3, 3]) @ T_kf[:3, :3]
         uv_kf = e.features.uv[i].astype(np.float64)
         uv = feats.uv[j].astype(np.float64)
         depth = np.where(known, pc[:, 2], np.nan)
         matches = MatchSet(T_kf, uv_kf, depth, uv, self._K, np.zeros(len(i), dtype=bool))
-        for solution in (self._pnp(pc, known, uv, T_kf), self._epipolar(known, uv_kf, uv, T_kf)):
+        for solution in (self._pnp(pw, known, uv, T_kf), self._epipolar(known, uv_kf, uv, T_kf)):
             if solution is None:
                 continue
             T0 = solution.T_world_cam[0]
@@ -381,16 +382,15 @@ class PlaceIndex:
         return None
 
     def _pnp(
-        self, pc: np.ndarray, known: np.ndarray, uv: np.ndarray, T_kf: np.ndarray
+        self, pw: np.ndarray, known: np.ndarray, uv: np.ndarray, T_kf: np.ndarray
     ) -> _Solution | None:
-        """RANSAC PnP on the matches with a 3D point (keyframe camera coordinates pc)."""
+        """RANSAC PnP on the matches with a 3D point (world points pw)."""
         c = self.config
         n = int(known.sum())
         if n < c.min_inliers:
             return None
-        obj = pc[known] @ T_kf[:3, :3].T + T_kf[:3, 3]
         ok, rvec, tvec, inl = cv2.solvePnPRansac(
-            obj,
+            pw[known],
             uv[known],
             self._K,
             None,
