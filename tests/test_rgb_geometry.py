@@ -27,7 +27,14 @@ from ranger.eval.video_geometry import (
 )
 from ranger.geometry.rgb.depth import PlaneSweepConfig, plane_sweep
 from ranger.geometry.rgb.direct import DirectYawConfig, turn_yaw
-from ranger.geometry.rgb.features import FeatureConfig, OrbExtractor, match_guided
+from ranger.geometry.rgb.features import (
+    FeatureConfig,
+    OrbExtractor,
+    bit_distances,
+    descriptor_bits,
+    hamming_distances,
+    match_guided,
+)
 from ranger.geometry.rgb.planar import MotionModel, PlanarPose, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseSolverConfig, fit_planar_pose
 from ranger.geometry.rgb.pose_graph import PoseGraph, PoseGraphConfig
@@ -134,6 +141,21 @@ def test_pose_jacobian_matches_finite_differences(baseline_m: float) -> None:
     )
     # the epipolar rows are forward differences (step 1e-4) in the solver
     assert np.allclose(J, num, rtol=1e-3, atol=2e-2 if baseline_m else 1e-5)
+
+
+def test_hamming_distances_count_every_differing_bit() -> None:
+    rng = np.random.default_rng(3)
+    a = rng.integers(0, 256, (37, 32), dtype=np.uint8)
+    b = rng.integers(0, 256, (23, 32), dtype=np.uint8)
+    b[0] = ~a[0]  # all 256 bits differ: more than a byte can count
+    b[1] = a[1]
+    d = hamming_distances(a, b)
+    ref = np.unpackbits(a[:, None, :] ^ b[None, :, :], axis=2).sum(axis=2)
+    assert d.dtype == np.float32 and d.shape == (37, 23)
+    np.testing.assert_array_equal(d, ref)
+    assert d[0, 0] == 256 and d[1, 1] == 0
+    np.testing.assert_array_equal(d, bit_distances(descriptor_bits(a), descriptor_bits(b)))
+    assert hamming_distances(a[:0], b).shape == (0, 23)
 
 
 def test_floor_plane_gives_the_metric_scale() -> None:

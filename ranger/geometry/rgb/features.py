@@ -65,9 +65,16 @@ def bit_distances(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.asarray(x.sum(1)[:, None] + y.sum(1)[None, :] - 2.0 * (x @ y.T))
 
 
-def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(len(a), len(b)) Hamming distances of packed descriptors (about 4 ms for 600 x 600)."""
-    return bit_distances(descriptor_bits(a), descriptor_bits(b))
+def hamming_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a), len(b)) float32 Hamming distances of packed (N, 32) uint8 descriptors: the
+    popcount of the XOR of their four 64-bit words (half the time of bit_distances' BLAS
+    product at 600 x 600, the frame-to-frame size; bit_distances stays for large banks)."""
+    x = np.ascontiguousarray(a).view(np.uint64)
+    y = np.ascontiguousarray(b).view(np.uint64)
+    d = np.bitwise_count(x[:, None, 0] ^ y[None, :, 0]).astype(np.uint16)  # 256 needs 9 bits
+    for k in range(1, x.shape[1]):
+        d += np.bitwise_count(x[:, None, k] ^ y[None, :, k])
+    return d.astype(np.float32)
 
 
 def match_guided(
@@ -81,7 +88,7 @@ def match_guided(
     current features within radius_px of where it is predicted, mutually best."""
     if len(ref) == 0 or len(cur) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    d = _distances(ref.desc, cur.desc)
+    d = hamming_distances(ref.desc, cur.desc)
     dx = predicted_uv[:, 0, None] - cur.uv[None, :, 0]
     dy = predicted_uv[:, 1, None] - cur.uv[None, :, 1]
     sq = dx * dx + dy * dy  # no (N, M, 2) temporary
@@ -100,7 +107,7 @@ def match_global(
     """Index pairs by descriptor alone: mutual best with the ratio test."""
     if len(ref) < 2 or len(cur) < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    d = _distances(ref.desc, cur.desc)
+    d = hamming_distances(ref.desc, cur.desc)
     i = np.arange(len(ref))
     j = d.argmin(axis=1)
     best = d[i, j]
