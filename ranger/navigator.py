@@ -30,8 +30,8 @@ from ranger.mapping.ground_contact import (
     GroundContactConfig,
     SeenFoot,
     depth_contradicts_contact,
+    find_floor_contact,
     foot_ahead,
-    seen_floor_contact,
     stand_on_floor,
 )
 from ranger.mapping.object_map import (
@@ -498,8 +498,8 @@ class Navigator:
         point map (frame may be smaller than the camera image: masks are resampled); with
         the floor's height known and the ground-contact prior on, a detection with too
         little trusted depth, or whose depth contradicts where it is seen standing on the
-        floor (floor_px: the frame's floor mask), is stood on the floor instead, where
-        the floor is seen below it (mapping/ground_contact.py)."""
+        floor (floor_px: the frame's floor mask), is stood on the floor instead
+        (mapping/ground_contact.py)."""
         contact = self.config.contact
         floor = floor_z_m if contact.enabled else None
         if not dets or (point_map is None and floor is None):
@@ -517,7 +517,7 @@ class Navigator:
             foot = (
                 None
                 if floor is None
-                else seen_floor_contact(m, self.intrinsics, T_world_cam, floor, floor_px, contact)
+                else find_floor_contact(m, self.intrinsics, T_world_cam, floor, contact)
             )
             foot_xy = None if foot is None else foot.xy_m
             if point_map is not None:

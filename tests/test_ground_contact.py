@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,7 +15,6 @@ from ranger.mapping.ground_contact import (
     find_floor_contact,
     floor_below,
     foot_ahead,
-    seen_floor_contact,
     stand_on_floor,
 )
 from ranger.mapping.object_map import ObjectMap, ObjectObservation
@@ -121,25 +119,6 @@ def test_depth_far_nearer_than_a_seen_contact_is_refused() -> None:
     assert not floor_below(mask, np.zeros_like(floor), ON)
     assert not depth_contradicts_contact(1.0, g, mask, np.zeros_like(floor), ON)
     assert not depth_contradicts_contact(1.0, g, mask, None, ON)
-
-
-def test_a_monitor_on_its_stand_has_no_floor_contact() -> None:
-    """Regression (seed-5-0-003): a tv monitor on its stand showed its lowest pixel on the
-    stand; the ray through it met the floor 1-2 m behind the set (through the wall), the
-    robot headed there, and ended at the step limit after standing in range of the set."""
-    T = T_world_cam_from_agent(0.0, 0.0, 0.0, 0.0, H_CAM)
-    stand = _box_mask(T, 1.8, (-0.5, 0.5), (0.0, 0.45))
-    tv = _box_mask(T, 1.8, (-0.4, 0.4), (0.45, 1.0)) & ~stand
-    floor = _floor_mask(T, 1.8, tv.shape) & ~stand & ~tv
-    wrong = find_floor_contact(tv, INTR, T, 0.0, ON)
-    assert wrong is not None and wrong.range_m > 3.5  # twice as far as the set
-    assert seen_floor_contact(tv, INTR, T, 0.0, floor, ON) is None
-    # the stand itself stands on the floor; with no floor mask, or the check off, as before
-    g = seen_floor_contact(stand, INTR, T, 0.0, floor, ON)
-    assert g is not None and abs(g.range_m - 1.8) < 0.1
-    assert seen_floor_contact(tv, INTR, T, 0.0, None, ON) == wrong
-    off = replace(ON, floor_below_required=False)
-    assert seen_floor_contact(tv, INTR, T, 0.0, floor, off) == wrong
 
 
 def _slab(x_m: float, seed: int = 0) -> np.ndarray:

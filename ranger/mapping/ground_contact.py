@@ -10,10 +10,8 @@ ObjectMap.update).
 
 The estimate is wrong when the mask's lowest pixel is not a floor contact: an object cut
 off by the image's bottom edge (refused here), one occluded at its foot, or one standing on
-furniture (a monitor on a desk is placed too far). Where the frame's floor mask is known, a
-contact counts only with the floor seen just below the mask, which refuses the last two.
-Its range error grows with distance, so estimates are refused beyond max_range_m and
-nearer views supersede farther ones.
+furniture (a monitor on a desk is placed too far). Its range error grows with distance, so
+estimates are refused beyond max_range_m and nearer views supersede farther ones.
 
 Where the floor is seen right below the mask, the contact is real, and it also checks the
 depth: an object cannot stand on the floor at 4 m with its points at 1 m. Plane-sweep
@@ -57,10 +55,7 @@ class GroundContactConfig:
     its lowest row's columns, within floor_below_frac of the image height) whose depth
     median is under depth_contact_ratio of its contact's depth is placed by the contact
     (the depth matched something else: overhangs such as a table top reach nowhere near
-    a third of the way in); floor_below_required: with a floor mask, a contact counts
-    (placement and foot) only where the floor is seen just below the mask: a tv monitor
-    on its stand shows its lowest pixel on furniture, and the ray through it met the floor
-    1-2 m behind the set (through the wall, in seed-5-0-003)."""
+    a third of the way in)."""
 
     enabled: bool = False
     min_range_m: float = 0.3
@@ -77,7 +72,6 @@ class GroundContactConfig:
     own_foot_bearing_rad: float = math.radians(45.0)
     depth_contact_ratio: float = 0.65
     floor_below_frac: float = 0.02
-    floor_below_required: bool = True
 
 
 @dataclass(frozen=True)
@@ -161,28 +155,6 @@ def floor_below(mask: np.ndarray, floor_mask: np.ndarray, config: GroundContactC
     if r0 >= fh:
         return False
     return bool(floor_mask[r0:r1, cs].any(axis=0).mean() >= 0.5)
-
-
-def seen_floor_contact(
-    mask: np.ndarray,
-    intrinsics: CameraIntrinsics,
-    T_world_cam: np.ndarray,
-    floor_z_m: float,
-    floor_mask: np.ndarray | None,
-    config: GroundContactConfig,
-) -> FloorContact | None:
-    """find_floor_contact, refused when floor_below_required and the frame's floor mask
-    (any resolution; None: not known) does not show the floor just below the mask: its
-    lowest pixel is then on furniture (a monitor on its stand) or hides behind something."""
-    foot = find_floor_contact(mask, intrinsics, T_world_cam, floor_z_m, config)
-    if (
-        foot is not None
-        and config.floor_below_required
-        and floor_mask is not None
-        and not floor_below(mask, floor_mask, config)
-    ):
-        return None
-    return foot
 
 
 def depth_contradicts_contact(
