@@ -328,7 +328,7 @@ def test_a_view_without_depth_takes_the_nearest_map_point_of_each_cell(
     assert len(e.features) > 50 and not np.isfinite(e.points_world).any()
     # map points every 4 px: a wall 5 m ahead, and in the right half a nearer one at 2 m
     K = index._K
-    w, hh = index._size
+    w, hh = index._track.width, index._track.height
     u, v = np.meshgrid(np.arange(2.0, w, 4.0), np.arange(2.0, hh, 4.0))
     rays = np.c_[(u.ravel() - K[0, 2]) / K[0, 0], (v.ravel() - K[1, 2]) / K[1, 1], np.ones(u.size)]
     cam = np.vstack([rays * 5.0, rays[u.ravel() >= w / 2] * 2.0])

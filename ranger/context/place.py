@@ -177,8 +177,8 @@ class PlaceIndex:
         self.config = config or PlaceIndexConfig()
         self._intr = intrinsics
         tw = min(self.config.tracking_width_px, intrinsics.width)
-        self._size = (tw, round(intrinsics.height * tw / intrinsics.width))
-        self._track = intrinsics.scaled(*self._size)  # the camera at tracking resolution
+        # the camera at tracking resolution
+        self._track = intrinsics.scaled(tw, round(intrinsics.height * tw / intrinsics.width))
         self._K = self._track.K
         self._orb = OrbExtractor(self.config.features)
         self.entries: list[PlaceEntry] = []
@@ -197,7 +197,8 @@ class PlaceIndex:
                 f"image is {rgb.shape[1]}x{rgb.shape[0]}, the index's camera is {self._intr.width}x{self._intr.height}"
             )
         g = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-        return cv2.resize(g, self._size, interpolation=cv2.INTER_AREA)
+        size = (self._track.width, self._track.height)
+        return cv2.resize(g, size, interpolation=cv2.INTER_AREA)
 
     def entry(
         self, rgb: np.ndarray, T_world_cam: np.ndarray, point_map: PointMap, camera_height_m: float
@@ -206,7 +207,7 @@ class PlaceIndex:
         g = self._gray(rgb)
         feats = self._orb(g)
         h, w = point_map.confidence.shape
-        scale = self._intr.width / self._size[0]
+        scale = self._intr.width / self._track.width
         cols = np.clip((feats.uv[:, 0] * scale / point_map.stride).astype(int), 0, w - 1)
         rows = np.clip((feats.uv[:, 1] * scale / point_map.stride).astype(int), 0, h - 1)
         pc = point_map.points_cam[rows, cols].astype(np.float64)
@@ -233,7 +234,7 @@ class PlaceIndex:
         pc = (np.asarray(points_world, np.float64) - T[:3, 3]) @ T[:3, :3]
         pc = pc[self._track.in_image(pc, 0.1) & (pc[:, 2] < c.zbuffer_range_m)]
         K = self._K
-        w, h = self._size
+        w, h = self._track.width, self._track.height
         cell = c.zbuffer_cell_px
         gw, gh = -(-w // cell), -(-h // cell)
         puv = self._track.project(pc)
