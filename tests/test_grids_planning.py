@@ -313,6 +313,27 @@ def test_a_blocked_move_marks_the_front_arc() -> None:
             assert gaps.max() <= 1.5 * g.config.resolution_m
 
 
+def test_a_bump_blocks_where_a_wrong_pose_had_the_robot_stand() -> None:
+    """Regression (seed-7-0-002, 23 blocked moves in a row): the pose predicted a move that a
+    bump had stopped, so the path walked and the stood disk lay across the obstacle. Neither
+    may hide the bump's mark from the planner: it stays an obstacle, and the path walked
+    is not traversible within the body radius of it (it still is elsewhere)."""
+    g = OccupancyGrids(GridConfig(resolution_m=0.05, size_m=6.0, stood_margin_m=0.06), (0.0, 0.0))
+    g.obstacle_hits[:] = 5  # thin monocular depth everywhere: nothing standable but the path
+    g.mark_footprint(0.0, 0.0, 0.18)
+    g.mark_footprint(0.25, 0.0, 0.18)  # the step that did not happen
+    g.mark_footprint(0.0, 0.0, 0.18)  # tracking put the robot back
+    g.mark_blocked_ahead(0.0, 0.0, 0.0, 0.18)
+    mark = g.to_cell(0.23, 0.0)
+    assert g.blocked[mark] and g.stood[mark] and g.visited[mark]
+    assert g.obstacle[mark]
+    trav = FMMPlanner().traversible(g, Pose2D(0.0, 0.0, 0.0))
+    assert not trav[mark] and not trav[g.to_cell(0.15, 0.0)]
+    g.clear_blocked()
+    trav = FMMPlanner().traversible(g, Pose2D(0.0, 0.0, 0.0))
+    assert trav[mark] and trav[g.to_cell(0.15, 0.0)]
+
+
 def test_a_view_with_stronger_depth_evidence() -> None:
     g = _grids()
     _room(g, door=True)

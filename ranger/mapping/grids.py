@@ -172,9 +172,12 @@ class OccupancyGrids:
             # only the few cells with enough points need the vote (read several times a step)
             i = np.flatnonzero(depth)
             depth.flat[i] = ~self._outvoted(i, self.config.floor_veto)
-        own = depth | self.blocked | self.floor_obstacle
+        own = depth | self.floor_obstacle
         if self.config.stood_margin_m is not None:
             own &= ~self.stood
+        # a bump is the body's own evidence, not depth: where the robot once believed it
+        # stood (a pose that predicted a move the bump stopped), it still blocks
+        own |= self.blocked
         if not self.has_prior:
             return own
         if self._seen_free is None or self._seen_free[0] != self.version:
