@@ -94,6 +94,7 @@ class OccupancyGrids:
         self._lo = [n, n]  # bounding box (rows, cols) of everything observed so far
         self._hi = [-1, -1]
         self._clearance: tuple[int, np.ndarray] | None = None
+        self._near_marks: tuple[int, float, np.ndarray] | None = None
 
     def with_min_hits(self, min_hits: int) -> OccupancyGrids:
         """A read-only view of this map (the same arrays, as they are now) in which a cell
@@ -239,6 +240,20 @@ class OccupancyGrids:
             * self.config.resolution_m
         )
         self._clearance = (self.version, out)
+        return out
+
+    def near_marks(self, radius_m: float) -> np.ndarray:
+        """Cells within radius_m of a collision mark (cached until the map changes)."""
+        c = self._near_marks
+        if c is not None and c[0] == self.version and c[1] == radius_m:
+            return c[2]
+        if not self.blocked.any():
+            out = np.zeros(self.shape, dtype=bool)
+        else:
+            k = max(1, round(radius_m / self.config.resolution_m))
+            disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
+            out = cv2.dilate(self.blocked.astype(np.uint8), disk) > 0
+        self._near_marks = (self.version, radius_m, out)
         return out
 
     # -- updates -------------------------------------------------------------------------

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import skfmm
 
@@ -130,7 +129,10 @@ class FMMPlanner:
         c = self.config
         clear = grids.clearance_m()
         trav = clear > c.relaxed_radius_m if relaxed else self.standable(grids)
-        trav |= grids.visited & ~self._near_marks(grids)
+        # the path walked is traversible whatever the map says, but not where a bump since
+        # showed the body cannot go: a pose that predicted a move the bump stopped put the
+        # path there, and the robot pushed on into the same obstacle for dozens of steps
+        trav |= grids.visited & ~grids.near_marks(c.radius_m)
         # the robot stands where it is: when the inflation says its own cell is blocked, let
         # it leave through nearby cells that are no closer to obstacles than it is now
         r, col = grids.to_cell(pose.x_m, pose.y_m)
@@ -147,17 +149,6 @@ class FMMPlanner:
             trav[win] |= near & (clear[win] >= max(here - 0.01, c.escape_clearance_m))
         trav[max(r - 1, 0) : r + 2, max(col - 1, 0) : col + 2] = True
         return trav
-
-    def _near_marks(self, grids: OccupancyGrids) -> np.ndarray:
-        """Cells within the body radius of a collision mark. The path walked is traversible
-        whatever the map says, but not where a bump since showed the body cannot go: a
-        pose that predicted a move the bump stopped put the path there, and the robot
-        pushed on into the same obstacle for dozens of steps."""
-        if not grids.blocked.any():
-            return np.zeros(grids.shape, dtype=bool)
-        k = max(1, round(self.config.radius_m / grids.config.resolution_m))
-        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
-        return cv2.dilate(grids.blocked.astype(np.uint8), disk) > 0
 
     def reach_field(
         self,
