@@ -23,6 +23,7 @@ from ranger.planning.high_level import (
     Mode,
     PlanContext,
     PlannerConfig,
+    Target,
     approach_mask,
     disk_mask,
     frontier_value,
@@ -638,3 +639,35 @@ def test_an_unconfirmed_arrival_approaches_closer() -> None:
     assert way() == pytest.approx(far + 0.3, abs=0.08)
     # without a closer distance there is no second stage
     assert not HierarchicalPlanner(PlannerConfig()).approach_closer(3)
+
+
+def test_a_frontier_the_robot_stood_at_stays_visited() -> None:
+    """Regression (seed-0-0-004, `rgb`): a patch of floor beside the robot that the camera
+    never sees (it sees the floor only beyond about a meter) borders a frontier. Within
+    frontier_visited_m of the robot it is left out, one step away it was the best again,
+    and the robot turned round to it and back for 50 steps. A frontier the robot has stood
+    at is visited and stays so: from a step away the door is kept, not the patch."""
+    g = _grids()
+    _room(g, half=0.8, door=True)
+    hole = g.to_cell(0.15, 0.0)
+    g.explored[hole[0] : hole[0] + 2, hole[1] : hole[1] + 2] = False  # unseen floor
+
+    def ctx_at(x_m: float) -> PlanContext:
+        reach = FMMPlanner().reach_field(g, Pose2D(x_m, 0.0, 0.0))
+        return replace(_ctx(g, []), reach=reach)
+
+    def is_patch(t: Target | None) -> bool:
+        return t is not None and math.dist(t.xy, (0.15, 0.0)) < 0.3
+
+    assert len(g.frontiers()) == 2
+    planner = HierarchicalPlanner(PlannerConfig())
+    assert is_patch(planner.select(ctx_at(-0.4)))  # the nearer of the two
+    # standing at it (every reachable cell within 0.3 m): the door
+    door = planner.select(ctx_at(0.0))
+    assert door is not None and door.xy[0] > 0.7
+    for _ in range(3):  # a step back, and forth: still the door
+        for x in (-0.4, 0.0):
+            t = planner.select(ctx_at(x))
+            assert t is not None and not is_patch(t), (x, t.description)
+    # a second chance once nothing else is left, like any frontier given up
+    assert planner.forgive_frontiers()

@@ -56,8 +56,9 @@ class PlannerConfig:
     budget_steps (+ budget_steps_per_m per meter of path when it is chosen): steps before an
     unreached target is blacklisted (a goal 10 m away that a video showed needs more than
     one a room away); distance_weight: value lost per meter of travel; hysteresis: score
-    margin a new frontier needs to replace the current one; frontier_visited_m: frontiers
-    this close to the robot are being explored already; stall_steps: steps without getting
+    margin a new frontier needs to replace the current one; frontier_visited_m: frontier
+    cells this close to the robot are being explored already (a frontier being approached
+    with no other cell in reach is reached, and banned with its neighbourhood); stall_steps: steps without getting
     0.25 m closer before a target is given up; detour_m: a path that grows by more than this
     (meters) restarts that count from the new length; ban_radius_m: frontiers this close to
     a banned one are banned too; retry_near_m: an object given up for want of progress is
@@ -216,6 +217,11 @@ def frontier_value(
         if ok.any():
             return float(win[ok].max())
     return prior
+
+
+def _distance_m(grids: OccupancyGrids, cells: np.ndarray, xy: tuple[float, float]) -> float:
+    """Distance (meters, straight line) from a point to the nearest of some cells."""
+    return float(np.min(np.linalg.norm(grids.cells_to_world(cells) - np.asarray(xy), axis=1)))
 
 
 @dataclass
@@ -388,6 +394,8 @@ class HierarchicalPlanner:
         vals = ctx.values
         finite = vals[np.isfinite(vals)]
         prior = float(np.median(finite)) if finite.size else 0.0
+        cur = self._current
+        arrived: list[tuple[float, float]] = []
         for f in ctx.grids.frontiers(use_prior):
             key = f"frontier:{f.target_cell[0] // 10}:{f.target_cell[1] // 10}"
             if key in self.blacklist or any(
@@ -396,8 +404,16 @@ class HierarchicalPlanner:
                 continue
             # only the frontier cells the robot can stand on count; one at its feet is visited
             reach = ctx.reach[f.cells[:, 0], f.cells[:, 1]]
-            ok = np.isfinite(reach) & (reach >= c.frontier_visited_m)
+            reachable = np.isfinite(reach)
+            ok = reachable & (reach >= c.frontier_visited_m)
             if not ok.any():
+                if (
+                    reachable.any()
+                    and cur is not None
+                    and cur.mode == Mode.EXPLORE
+                    and _distance_m(ctx.grids, f.cells, cur.xy) < 1.0
+                ):
+                    arrived.append(f.target_xy)
                 continue
             d = float(reach[ok].min())
             cells = f.cells[ok]
@@ -410,6 +426,18 @@ class HierarchicalPlanner:
             else:
                 score = frontier_value(vals, f.target_cell, prior) - c.distance_weight * d
             scored.append((score, f, key))
+        if arrived:
+            # the frontier being approached is reached: every cell of it the robot can reach
+            # lies within frontier_visited_m. It is visited, and so is its neighbourhood:
+            # left out only while that near, it came back as the best one step away, and the
+            # robot turned round to it and back for dozens of steps (a patch of floor beside
+            # it that a camera seeing the floor from a meter on never clears)
+            self._banned_xy.extend(arrived)
+            scored = [
+                s
+                for s in scored
+                if all(math.dist(s[1].target_xy, b) >= c.ban_radius_m for b in arrived)
+            ]
         if not scored and use_prior and ctx.grids.has_prior:
             # nothing new beyond what a video showed: look again where only the video looked
             # (the target may have been missed there, or moved)
@@ -418,20 +446,12 @@ class HierarchicalPlanner:
             return None
         scored.sort(key=lambda s: -s[0])
         score, f, key = scored[0]
-        cur = self._current
         if cur is not None and cur.mode == Mode.EXPLORE and key != cur.key:
             # stay with the frontier being approached (its cells drift as the map grows)
             # unless another one is clearly better: oscillating between far-apart frontiers
             # wastes the step budget
             for s2, f2, _k2 in scored:
-                near = float(
-                    np.min(
-                        np.linalg.norm(
-                            ctx.grids.cells_to_world(f2.cells) - np.asarray(cur.xy), axis=1
-                        )
-                    )
-                )
-                if near < 1.0 and s2 >= score - c.hysteresis:
+                if _distance_m(ctx.grids, f2.cells, cur.xy) < 1.0 and s2 >= score - c.hysteresis:
                     score, f, key = s2, f2, cur.key
                     break
         mask = np.zeros(ctx.grids.shape, dtype=bool)
