@@ -50,7 +50,7 @@ from ranger.perception.models.config import MODEL_PERCEPTION_PRESETS, ModelPerce
 from ranger.perception.models.loading import DeviceChoice
 from ranger.perception.sim_sensor import SimPerceptionConfig
 from ranger.perception.text_encoder import MiniLMTextEncoder
-from ranger.planning.high_level import FrontierChoice, PlannerConfig
+from ranger.planning.high_level import FrontierChoice
 
 
 class RobotWithDepth(Environment, DepthPoseSource, Protocol):
@@ -146,16 +146,24 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
 
 
 _RGB = _monocular(_BASE, floor_scan=True)
+# true depth puts an object's points on its surface, and the success range is 1 m from the
+# object (DESIGN.md): stopping 0.9 m from the points is inside it with room for a depth
+# sensor's noise, and every meter not walked counts in SPL. Monocular depth keeps 0.8 m
+# (0.95 m there added steps: the arrival check by the foot steps closer more often)
+_TRUE_DEPTH = replace(_BASE, planner=replace(_BASE.planner, approach_m=0.9))
 
 PRESETS: Mapping[str, Preset] = MappingProxyType(
     {
         "privileged": Preset(
-            "privileged", "true depth + pose, full hierarchical planner", navigator=_BASE
+            "privileged", "true depth + pose, full hierarchical planner", navigator=_TRUE_DEPTH
         ),
         "privileged-nearest-frontier": Preset(
             "privileged-nearest-frontier",
             "true depth + pose, nearest-frontier exploration (planner ablation)",
-            navigator=replace(_BASE, planner=PlannerConfig(frontier_choice=FrontierChoice.NEAREST)),
+            navigator=replace(
+                _TRUE_DEPTH,
+                planner=replace(_TRUE_DEPTH.planner, frontier_choice=FrontierChoice.NEAREST),
+            ),
         ),
         "random": Preset(
             "random",
