@@ -58,10 +58,11 @@ class PlannerConfig:
     one a room away); distance_weight: value lost per meter of travel; hysteresis: score
     margin a new frontier needs to replace the current one; frontier_visited_m: frontier
     cells this close to the robot are being explored already (a frontier being approached
-    with no other cell in reach is reached, and banned with its neighbourhood); stall_steps: steps without getting
-    0.25 m closer before a target is given up; detour_m: a path that grows by more than this
-    (meters) restarts that count from the new length; ban_radius_m: frontiers this close to
-    a banned one are banned too; retry_near_m: an object given up for want of progress is
+    with no other cell in reach is reached, and banned with its neighbourhood);
+    stall_steps: steps without getting 0.25 m closer before a target is given up;
+    detour_m: a path that grows by more than this (meters) restarts that count from the
+    new length; ban_radius_m: frontiers this close to a banned one are banned too;
+    retry_near_m: an object given up for want of progress is
     tried again when it is detected within this path distance; own_margin_m: obstacles this
     close to an object's points are its own and do not hide it from an approach cell (a
     floor scan maps an object's foot apart from the points depth gave it);
