@@ -389,6 +389,10 @@ class HierarchicalPlanner:
                 best, best_d = t, d
         return best
 
+    def _near_ban(self, xy: tuple[float, float], bans: list[tuple[float, float]]) -> bool:
+        """Whether xy lies within ban_radius_m of one of the banned positions."""
+        return any(math.dist(xy, b) < self.config.ban_radius_m for b in bans)
+
     def _frontier(self, ctx: PlanContext, use_prior: bool = True) -> Target | None:
         c = self.config
         scored: list[tuple[float, Frontier, str]] = []
@@ -399,9 +403,7 @@ class HierarchicalPlanner:
         arrived: list[tuple[float, float]] = []
         for f in ctx.grids.frontiers(use_prior):
             key = f"frontier:{f.target_cell[0] // 10}:{f.target_cell[1] // 10}"
-            if key in self.blacklist or any(
-                math.dist(f.target_xy, b) < c.ban_radius_m for b in self._banned_xy
-            ):
+            if key in self.blacklist or self._near_ban(f.target_xy, self._banned_xy):
                 continue
             # only the frontier cells the robot can stand on count; one at its feet is visited
             reach = ctx.reach[f.cells[:, 0], f.cells[:, 1]]
@@ -434,11 +436,7 @@ class HierarchicalPlanner:
             # robot turned round to it and back for dozens of steps (a patch of floor beside
             # it that a camera seeing the floor from a meter on never clears)
             self._banned_xy.extend(arrived)
-            scored = [
-                s
-                for s in scored
-                if all(math.dist(s[1].target_xy, b) >= c.ban_radius_m for b in arrived)
-            ]
+            scored = [s for s in scored if not self._near_ban(s[1].target_xy, arrived)]
         if not scored and use_prior and ctx.grids.has_prior:
             # nothing new beyond what a video showed: look again where only the video looked
             # (the target may have been missed there, or moved)
