@@ -29,6 +29,9 @@ from ranger.mapping.object_map import MappedObject
 FAILED_VERIFICATION = "failed verification"
 #: object bans that a second chance may lift (the way there was blocked, not the object)
 _RETRIABLE = frozenset({"no progress", "unreached within the step budget", "unreachable"})
+#: a frontier with a cell this close (meters) to the current exploration target's position
+#: is that target (its cells drift as the map grows)
+_SAME_FRONTIER_M = 1.0
 
 
 class Mode(StrEnum):
@@ -414,7 +417,7 @@ class HierarchicalPlanner:
                     reachable.any()
                     and cur is not None
                     and cur.mode == Mode.EXPLORE
-                    and _distance_m(ctx.grids, f.cells, cur.xy) < 1.0
+                    and _distance_m(ctx.grids, f.cells, cur.xy) < _SAME_FRONTIER_M
                 ):
                     arrived.append(f.target_xy)
                 continue
@@ -450,7 +453,8 @@ class HierarchicalPlanner:
             # unless another one is clearly better: oscillating between far-apart frontiers
             # wastes the step budget
             for s2, f2, _k2 in scored:
-                if _distance_m(ctx.grids, f2.cells, cur.xy) < 1.0 and s2 >= score - c.hysteresis:
+                same = _distance_m(ctx.grids, f2.cells, cur.xy) < _SAME_FRONTIER_M
+                if same and s2 >= score - c.hysteresis:
                     score, f, key = s2, f2, cur.key
                     break
         mask = np.zeros(ctx.grids.shape, dtype=bool)
