@@ -19,7 +19,6 @@ from ranger.context.place import PlaceIndex, PlaceIndexConfig
 from ranger.context.prior import PriorMap, absorb_grids, absorb_index, absorb_keyframes
 from ranger.envs.base import Action, Environment, Frame
 from ranger.geometry.base import (
-    CONFIDENCE_THRESHOLD,
     GeometryBackend,
     GeometryEstimate,
     PointMap,
@@ -29,31 +28,27 @@ from ranger.mapping.grids import GridConfig, OccupancyGrids
 from ranger.mapping.ground_contact import (
     GroundContactConfig,
     SeenFoot,
-    depth_contradicts_contact,
-    find_floor_contact,
-    foot_ahead,
-    stand_on_floor,
 )
 from ranger.mapping.object_map import (
     MappedObject,
     ObjectMap,
     ObjectMapConfig,
-    ObjectObservation,
     objects_in_view,
     objects_under_boxes,
 )
+from ranger.mapping.observations import DetectionLifter
 from ranger.mapping.value_map import ValueMap
 from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig, point_strips
 from ranger.perception.base import (
     BatchDetector,
-    Detection,
     Detector,
     Embedder,
     FloorSegmenter,
     Perception,
     Segmenter,
 )
-from ranger.planning.fmm import FMMPlanner, LocalPlannerConfig, Pose2D, turn_toward
+from ranger.planning.arrival import Arrival
+from ranger.planning.fmm import FMMPlanner, LocalPlannerConfig, Pose2D
 from ranger.planning.high_level import (
     HierarchicalPlanner,
     Mode,
@@ -207,16 +202,6 @@ def _check_steps(max_steps: int) -> None:
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
 
 
-def mask_on_grid(mask: np.ndarray, point_map: PointMap, camera: CameraIntrinsics) -> np.ndarray:
-    """A pixel mask (at camera resolution or a scaled copy of it) sampled at the pixel
-    centres of the point map's cells: (h, w) bool."""
-    s = point_map.stride
-    h, w = point_map.confidence.shape
-    rows = ((np.arange(h) * s + s // 2) * mask.shape[0] // camera.height).clip(0, mask.shape[0] - 1)
-    cols = ((np.arange(w) * s + s // 2) * mask.shape[1] // camera.width).clip(0, mask.shape[1] - 1)
-    return mask[np.ix_(rows, cols)]
-
-
 def resize_to_width(rgb: np.ndarray, width_px: int) -> np.ndarray:
     """The image scaled to width_px (never enlarged), aspect kept."""
     h, w = rgb.shape[:2]
@@ -277,6 +262,13 @@ class Navigator:
                 "camera intrinsics are unknown: pass intrinsics (e.g. CameraIntrinsics.from_hfov)"
             )
         self.intrinsics = intr
+        self._lifter = DetectionLifter(
+            segmenter,
+            embedder,
+            intr,
+            self.config.contact,
+            self.config.settings.mask_depth_band,
+        )
         self.local = FMMPlanner(self.config.local)
         self.planner = HierarchicalPlanner(self.config.planner)
         self._listeners: list[Callable[[StepEvent], None]] = []
@@ -335,13 +327,13 @@ class Navigator:
         self._blocked_in_row = 0
         #: floor contacts seen in the last few steps (the arrival check goes by them)
         self._feet: list[SeenFoot] = []
-        self._closing_steps = 0
-        self._closing_xy: tuple[float, float] = (0.0, 0.0)  # the foot those steps go to
-        self._close_key: str | None = None
-        self._close_rounds = 0
-        self._close_confirmed = False  # the latest look saw the target's foot in range
-        self._look_key: str | None = None  # the target the verification looks are for
-        self._looks = 0
+        #: what the robot does at a target (its settings may be changed between calls)
+        self.arrival = Arrival(
+            self.config.contact,
+            self.config.settings.verify_looks,
+            self.config.planner.tau_obs,
+            self.config.local.radius_m,
+        )
         self._scan_turns = 0
         self._parallax_moves = 0
         self._parallax_turns = 0
@@ -485,70 +477,12 @@ class Navigator:
         vocab = [v.replace("_", " ") for v in self.config.settings.vocabulary]
         return ([goal] if goal else []) + [v for v in vocab if v != goal]
 
-    def _observations(
-        self,
-        frame: Frame,
-        dets: Sequence[Detection],
-        point_map: PointMap | None,
-        T_world_cam: np.ndarray,
-        floor_z_m: float | None = None,
-        floor_px: np.ndarray | None = None,
-    ) -> list[ObjectObservation]:
-        """Masks and region embeddings of detections, lifted to world points through the
-        point map (frame may be smaller than the camera image: masks are resampled); with
-        the floor's height known and the ground-contact prior on, a detection with too
-        little trusted depth, or whose depth contradicts where it is seen standing on the
-        floor (floor_px: the frame's floor mask), is stood on the floor instead
-        (mapping/ground_contact.py)."""
-        contact = self.config.contact
-        floor = floor_z_m if contact.enabled else None
-        if not dets or (point_map is None and floor is None):
-            return []
-        masks = self.segmenter.segment(frame, dets, point_map)
-        feats = self.embedder.embed_regions(frame, masks)
-        band = self.config.settings.mask_depth_band
-        if point_map is not None:
-            z = point_map.points_cam[..., 2]
-            trusted = point_map.confidence >= CONFIDENCE_THRESHOLD
-        obs = []
-        for d, m, f in zip(dets, masks, feats, strict=True):
-            # where it touches the floor: kept with every observation (the arrival check
-            # reads it), and the placement when depth has too little
-            foot = (
-                None
-                if floor is None
-                else find_floor_contact(m, self.intrinsics, T_world_cam, floor, contact)
-            )
-            foot_xy = None if foot is None else foot.xy_m
-            if point_map is not None:
-                ms = mask_on_grid(m, point_map, self.intrinsics) & trusted
-                if band is not None and ms.sum() >= 3:
-                    # window-matched depth bleeds across object edges: keep the object's layer
-                    med = float(np.median(z[ms]))
-                    ms &= np.abs(z - med) <= max(0.25, band * med)
-                if ms.sum() >= 3 and not (
-                    foot is not None
-                    and depth_contradicts_contact(
-                        float(np.median(z[ms])), foot, m, floor_px, contact
-                    )
-                ):
-                    pts = point_map.world_points(T_world_cam, ms)
-                    obs.append(ObjectObservation(d.label, d.score, pts, f, None, foot_xy))
-                    continue
-            if foot is None or floor is None:
-                continue
-            stride = point_map.stride if point_map is not None else contact.stride_px
-            slab = stand_on_floor(m, foot, stride, self.intrinsics, T_world_cam, floor)
-            if slab is not None:
-                obs.append(ObjectObservation(d.label, d.score, slab, f, foot.range_m, foot_xy))
-        return obs
-
     def _perceive(
         self, frame: Frame, geo: GeometryEstimate, floor_px: np.ndarray | None = None
     ) -> None:
         prompt = self._prompt()
         dets = self.detector.detect(frame, prompt)
-        obs = self._observations(
+        obs = self._lifter.lift(
             frame, dets, geo.point_map, geo.T_world_cam, geo.floor_z_m, floor_px
         )
         ids = self.objects.update(obs, self.steps)
@@ -623,7 +557,7 @@ class Navigator:
             else:
                 found = [self.detector.detect(f, [query]) for f in frames]
             lifted = [
-                self._observations(f, dets, kf.point_map, kf.T_world_cam)
+                self._lifter.lift(f, dets, kf.point_map, kf.T_world_cam)
                 for kf, f, dets in zip(part, frames, found, strict=True)
             ]
             with self.lock:
@@ -924,7 +858,9 @@ class Navigator:
                 return Action.TURN_LEFT, target, "scan"
             plan = self.local.plan(g, target.goal_mask, pose, reach)
             if plan.reached:
-                act = self._arrived(pose, target)
+                act = self.arrival.act(
+                    pose, target, self.steps, self.planner, self.objects, self.grids, self._feet
+                )
                 if act is not None:
                     return act, target, target.mode.value
                 if goal_emb is None:
@@ -993,119 +929,6 @@ class Navigator:
             return False
         self._mark_clears += 1
         return True
-
-    def _arrived(self, pose: Pose2D, target: Target) -> Action | None:
-        """At a target: face it, then stop (goal), look closer (verify) or move on (frontier)."""
-        if target.mode == Mode.EXPLORE:
-            self.planner.ban(target.key, "visited")
-            return None
-        tol = math.radians(25)
-        turn = turn_toward(pose, target.xy[0], target.xy[1], tol)
-        # closing in on the target's foot faces the foot, which may lie off its mapped centre
-        closing = target.key == self._close_key and self._closing_steps > 0
-        if turn is not None and not closing:
-            return turn
-        o = self.objects.get(target.object_id) if target.object_id is not None else None
-        if (
-            self.config.contact.enabled
-            and o is not None
-            and target.mode in (Mode.GOAL, Mode.NAVIGATE)
-        ):
-            step = self._close_in(pose, o, target.key)
-            if step is not None:
-                return step
-            if not self._close_confirmed and self.planner.approach_closer(o.id):
-                self._close_key = None  # the closer arrival gets its own looks
-                return None
-        if target.mode == Mode.NAVIGATE or (
-            target.mode == Mode.GOAL and (o is None or not o.unverified)
-        ):
-            return Action.STOP
-        # verification (a weak detection, or an object only a video showed): look down at
-        # low objects, otherwise keep looking until the counters confirm it (it becomes a
-        # goal) or reject it (blacklisted)
-        if o is not None and o.center[2] < 0.45 and pose.pitch_rad > -0.1:
-            return Action.LOOK_DOWN
-        if target.key != self._look_key:
-            self._look_key, self._looks = target.key, 0
-        self._looks += 1
-        if o is not None and (
-            o.n_in_view >= self.config.planner.tau_obs * 2
-            or self._looks > self.config.settings.verify_looks
-        ):
-            self.planner.ban(target.key, "not confirmed on arrival")
-            if o.unverified:
-                self.objects.remove(o.id)  # a video's object that is not (or no longer) there
-            return None
-        return Action.TURN_LEFT if (self.steps // 2) % 2 == 0 else Action.TURN_RIGHT
-
-    def _close_in(self, pose: Pose2D, o: MappedObject, key: str) -> Action | None:
-        """Arrived by the map: check the distance by the object's foot. Monocular depth that
-        bled in front of an object (or a stand-in placed from afar) puts it too near, and
-        level, a foot closer than ~1.4 m is below the image. So: look down; if the foot is
-        farther than close_in_m, look up, face it (it may lie off the object's mapped centre)
-        and step forward the steps that distance takes (level, where tracking sees the
-        steps), unless the body would touch a mapped obstacle one step ahead; then look
-        again (max_close_rounds looks per target). The foot is the latest seen ahead of the
-        target or of its label (foot_ahead). None: stop here."""
-        c = self.config.contact
-        if key != self._close_key:
-            self._close_key, self._close_rounds, self._closing_steps = key, 0, 0
-            self._close_confirmed = False
-        if self._closing_steps > 0:
-            if pose.pitch_rad < -0.1:
-                return Action.LOOK_UP
-            if c.face_foot_rad is not None:
-                turn = turn_toward(pose, *self._closing_xy, c.face_foot_rad)
-                if turn is not None:
-                    return turn
-            assert self.grids is not None
-            r, col = self.grids.to_cell(
-                pose.x_m + c.forward_step_m * math.cos(pose.yaw_rad),
-                pose.y_m + c.forward_step_m * math.sin(pose.yaw_rad),
-            )
-            if self._body_clear(r, col, o):
-                self._closing_steps -= 1
-                return Action.MOVE_FORWARD
-            self._closing_steps = 0
-        if pose.pitch_rad > -0.1:
-            if self._close_rounds >= c.max_close_rounds:
-                return None
-            self._close_rounds += 1
-            return Action.LOOK_DOWN
-        foot = foot_ahead(self._feet, pose.x_m, pose.y_m, pose.yaw_rad, o.id, o.label, c)
-        if foot is None:
-            self._close_confirmed = False
-            return None
-        range_m = math.hypot(foot.xy_m[0] - pose.x_m, foot.xy_m[1] - pose.y_m)
-        self._close_confirmed = range_m <= c.close_in_m
-        if range_m > c.close_in_m:
-            self._closing_steps = math.ceil((range_m - c.close_in_m) / c.forward_step_m)
-            self._closing_xy = foot.xy_m
-            return Action.LOOK_UP
-        return None
-
-    def _body_clear(self, row: int, col: int, o: MappedObject) -> bool:
-        """Whether the body (radius, no planner margin) centred on cell (row, col) touches no
-        obstacle cell other than the object's own: depth that bled in front of the object
-        put its points (and obstacles) nearer than the foot now seen."""
-        assert self.grids is not None
-        g = self.grids
-        res = g.config.resolution_m
-        k = math.ceil(self.config.local.radius_m / res)
-        h, w = g.shape
-        if not (k <= row < h - k and k <= col < w - k):
-            return False
-        win = (slice(row - k, row + k + 1), slice(col - k, col + k + 1))
-        obst = g.obstacle[win].copy()
-        rows, cols, ok = g.cells_of(o.points)
-        rows, cols = rows[ok] - (row - k), cols[ok] - (col - k)
-        inside = (rows >= 0) & (rows <= 2 * k) & (cols >= 0) & (cols <= 2 * k)
-        own = np.zeros(obst.shape, dtype=np.uint8)
-        own[rows[inside], cols[inside]] = 1
-        obst &= ~cv2.dilate(own, np.ones((3, 3), np.uint8)).astype(bool)
-        rr, cc = np.nonzero(obst)
-        return not bool((np.hypot(rr - k, cc - k) * res <= self.config.local.radius_m).any())
 
     def _fixed_target(self, fixed: int | tuple[float, float] | None) -> Target | None:
         assert self.grids is not None

@@ -375,7 +375,7 @@ def test_an_rgb_robot_closes_in_when_the_foot_is_farther_than_the_map(
         on.objects.update([ObjectObservation("bed", 0.9, smeared, obj.feature.copy())], on.steps)
         assert obj.contact_range_m is None  # depth-backed now
         if not enabled:
-            on.config = replace(on.config, contact=replace(on.config.contact, enabled=False))
+            on.arrival.contact = replace(on.arrival.contact, enabled=False)
         res = on.go_to(obj.id, 40)
         assert res.reason == StopReason.REACHED
         gaps[enabled] = _gap_m(bed, env)
@@ -396,12 +396,8 @@ def test_go_to_an_object_approaches_closer_when_its_foot_did_not_confirm(
         env.reset(start)
         nav = build_sim_navigator(preset, env, text, seed=0)
         # no looks at the foot: every arrival goes unconfirmed
-        nav.config = replace(
-            nav.config,
-            contact=replace(nav.config.contact, max_close_rounds=0),
-            planner=replace(nav.config.planner, approach_closer_m=closer),
-        )
-        nav.planner.config = nav.config.planner
+        nav.arrival.contact = replace(nav.arrival.contact, max_close_rounds=0)
+        nav.planner.config = replace(nav.planner.config, approach_closer_m=closer)
         nav.look()
         (obj,) = [o for o in nav.objects if o.label == "bed"]
         res = nav.go_to(obj.id, 60)
@@ -425,7 +421,7 @@ def test_an_rgb_robot_faces_the_foot_it_closes_in_on(
         env = SimEnv(world, seed=0)
         env.reset(start)
         nav = build_sim_navigator(preset, env, text, seed=0)
-        nav.config = replace(nav.config, contact=replace(nav.config.contact, face_foot_rad=face))
+        nav.arrival.contact = replace(nav.arrival.contact, face_foot_rad=face)
         nav.look()
         (obj,) = [o for o in nav.objects if o.label == "bed"]
         # the map puts the bed 0.5 m nearer and 1 m aside: its points reach out that way

@@ -1,0 +1,104 @@
+"""Arrival at a target (ranger/planning/arrival.py) on hand-made maps and objects."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+
+from ranger.envs.base import Action
+from ranger.mapping.grids import GridConfig, OccupancyGrids
+from ranger.mapping.ground_contact import GroundContactConfig, SeenFoot
+from ranger.mapping.object_map import MappedObject, ObjectMap, ObjectObservation
+from ranger.planning.arrival import Arrival
+from ranger.planning.fmm import Pose2D
+from ranger.planning.high_level import HierarchicalPlanner, Mode, Target
+
+
+def _grids() -> OccupancyGrids:
+    return OccupancyGrids(GridConfig(resolution_m=0.05, size_m=6.0), (0.0, 0.0))
+
+
+def _cube(x_m: float, y_m: float, z_m: float = 0.4) -> np.ndarray:
+    g = np.arange(-0.2, 0.2001, 0.05)
+    xx, yy, zz = np.meshgrid(g, g, g, indexing="ij")
+    return np.stack([xx.ravel() + x_m, yy.ravel() + y_m, zz.ravel() + z_m], axis=1)
+
+
+def _target(g: OccupancyGrids, mode: Mode, xy: tuple[float, float], oid: int | None) -> Target:
+    key = f"object:{oid}" if oid is not None else "frontier:1:1"
+    return Target(mode, key, np.zeros(g.shape, dtype=bool), xy, object_id=oid)
+
+
+def _map_with(o: MappedObject, video: bool = False) -> tuple[ObjectMap, int]:
+    m = ObjectMap()
+    if video:
+        (oid,) = m.absorb([o], np.eye(4), step=0)  # a video's copy: unverified
+    else:
+        (oid,) = m.update([ObjectObservation(o.label, o.confidence, o.points, o.feature)], 0)
+    return m, oid
+
+
+def test_a_frontier_reached_is_visited() -> None:
+    g, planner = _grids(), HierarchicalPlanner()
+    arrival = Arrival(GroundContactConfig(), verify_looks=16, tau_obs=4, radius_m=0.18)
+    t = _target(g, Mode.EXPLORE, (1.0, 0.0), None)
+    assert arrival.act(Pose2D(0.0, 0.0, 0.0), t, 0, planner, ObjectMap(), g, []) is None
+    assert planner.blacklist[t.key] == "visited"
+
+
+def test_a_goal_is_faced_then_stopped_at() -> None:
+    g, planner = _grids(), HierarchicalPlanner()
+    bed = MappedObject(0, _cube(0.0, 1.0), np.ones(4), 0.9, Counter(bed=3), 3)
+    objects, oid = _map_with(bed)
+    arrival = Arrival(GroundContactConfig(), verify_looks=16, tau_obs=4, radius_m=0.18)
+    t = _target(g, Mode.GOAL, (0.0, 1.0), oid)
+    # facing +x, the bed lies 90 degrees to the left
+    assert arrival.act(Pose2D(0.0, 0.0, 0.0), t, 0, planner, objects, g, []) == Action.TURN_LEFT
+    facing = Pose2D(0.0, 0.0, math.pi / 2)
+    assert arrival.act(facing, t, 1, planner, objects, g, []) == Action.STOP
+
+
+def test_an_unconfirmed_video_object_is_given_up_after_the_looks() -> None:
+    """Regression (6fd26bb): an object to verify that is never in view (behind a wall) had
+    the robot turn on the spot until the target's step budget ran out."""
+    g, planner = _grids(), HierarchicalPlanner()
+    plant = MappedObject(0, _cube(1.0, 0.0, z_m=0.8), np.ones(4), 0.9, Counter(plant=2), 2)
+    objects, oid = _map_with(plant, video=True)
+    arrival = Arrival(GroundContactConfig(), verify_looks=5, tau_obs=4, radius_m=0.18)
+    t = _target(g, Mode.VERIFY, (1.0, 0.0), oid)
+    pose = Pose2D(0.0, 0.0, 0.0)
+    turns = [arrival.act(pose, t, step, planner, objects, g, []) for step in range(5)]
+    # looks to both sides, two turns each way
+    assert turns == [Action.TURN_LEFT] * 2 + [Action.TURN_RIGHT] * 2 + [Action.TURN_LEFT]
+    assert arrival.act(pose, t, 5, planner, objects, g, []) is None
+    assert planner.blacklist[t.key] == "not confirmed on arrival"
+    assert objects.get(oid) is None  # the video's object is dropped, not kept as seen
+
+
+def test_a_far_foot_is_closed_in_on_unless_the_body_would_touch_an_obstacle() -> None:
+    contact = GroundContactConfig(enabled=True, close_in_m=0.9, forward_step_m=0.25)
+    sofa = MappedObject(0, _cube(1.0, 0.0), np.ones(4), 0.9, Counter(sofa=3), 3)
+    level, down = Pose2D(0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0, pitch_rad=-0.5)
+    # the foot seen 1.6 m ahead: 0.7 m too far, three steps
+    feet = [SeenFoot(0, "sofa", (1.6, 0.0), step=3)]
+    for blocked in (False, True):
+        g, planner = _grids(), HierarchicalPlanner()
+        if blocked:
+            r, c = g.to_cell(0.35, 0.0)  # just past the first step, off the sofa's points
+            g.obstacle_hits[r, c] = 5
+            g._grow(r, c, r, c)
+        objects, oid = _map_with(sofa)
+        arrival = Arrival(contact, verify_looks=16, tau_obs=4, radius_m=0.18)
+        t = _target(g, Mode.GOAL, (1.0, 0.0), oid)
+        assert arrival.act(level, t, 0, planner, objects, g, feet) == Action.LOOK_DOWN
+        assert arrival.act(down, t, 1, planner, objects, g, feet) == Action.LOOK_UP
+        step = arrival.act(level, t, 2, planner, objects, g, feet)
+        if blocked:
+            # no step into the obstacle: look again instead
+            assert step == Action.LOOK_DOWN
+        else:
+            assert step == Action.MOVE_FORWARD
+            moves = [arrival.act(level, t, s, planner, objects, g, feet) for s in (3, 4)]
+            assert moves == [Action.MOVE_FORWARD] * 2
