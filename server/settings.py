@@ -19,6 +19,10 @@ class Transport(StrEnum):
     HTTP = "http"
 
 
+# http(s): the ranger-robot/1 HTTP bridge; ws(s): rosbridge (server/app.py picks by scheme)
+_ROBOT_URL_SCHEMES = ("http://", "https://", "ws://", "wss://")
+
+
 @dataclass(frozen=True)
 class ServerSettings:
     """What the server runs on and what callers may do.
@@ -85,9 +89,10 @@ class ServerSettings:
             )
         if self.robot_mode not in ("action", "velocity"):
             raise ValueError(f"robot_mode must be 'action' or 'velocity', got {self.robot_mode!r}")
-        if self.robot_url is not None and not self.robot_url.startswith(("http://", "https://")):
+        if self.robot_url is not None and not self.robot_url.startswith(_ROBOT_URL_SCHEMES):
             raise ValueError(
-                f"robot_url must start with http:// or https://, got {self.robot_url!r}"
+                "robot_url must start with http:// or https:// (HTTP robot bridge) or ws:// "
+                f"or wss:// (rosbridge), got {self.robot_url!r}"
             )
         if not 0 < self.max_video_s <= 3600:
             raise ValueError(f"max_video_s must be within (0, 3600], got {self.max_video_s}")

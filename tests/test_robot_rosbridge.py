@@ -25,7 +25,7 @@ from ranger.perception.sim_sensor import SimPerceptionConfig
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import build_robot_navigator, get_preset
 from ranger.session import RobotSession
-from server.app import build_server
+from server.app import build_server, build_session
 from server.settings import ServerSettings
 from tests.fake_rosbridge import FakeRosbridge
 from tests.helpers import bridged_sim
@@ -145,3 +145,34 @@ def test_mcp_server_finds_an_object_over_rosbridge(
     asyncio.run(scenario())
     assert env.zero_twists_sent >= 1  # halted at the end of the call
     env.close()
+
+
+def test_server_settings_drive_a_robot_over_rosbridge(fake: FakeRosbridge, tiny_models) -> None:  # type: ignore[no-untyped-def]
+    """Regression: ranger-mcp --robot-url ws://HOST:9090, the documented way to reach a ROS 2
+    robot, was refused by the settings ("robot_url must start with http:// or https://"),
+    so the server's rosbridge branch could not be reached."""
+    with pytest.raises(ValueError, match=r"http:// or https:// .* or ws:// or wss://"):
+        ServerSettings(robot_url="tcp://127.0.0.1:9090")
+    settings = ServerSettings(
+        robot_url=fake.url,
+        preset="paper",
+        detector_model=str(tiny_models["grounding_dino"]),
+        segmenter_model=str(tiny_models["sam"]),
+        embedder_model=str(tiny_models["clip"]),
+        models_offline=True,
+        device="cpu",
+        output_dir=None,
+    )
+    assert fake.url.startswith("ws://")
+    session = build_session(settings)
+    env = session.navigator.env
+    assert isinstance(env, RosbridgeEnv)
+
+    async def scenario() -> None:
+        async with Client(build_server(settings, lambda _: session)) as c:
+            r = await c.call_tool("find_object", {"query": "bed", "max_steps": 2})
+            assert not r.is_error, r.content
+            assert r.structured_content is not None and r.structured_content["steps"] <= 2
+
+    asyncio.run(scenario())
+    assert env.zero_twists_sent >= 1  # the robot was halted when the call ended
