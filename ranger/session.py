@@ -349,14 +349,17 @@ class RobotSession:
             raise SessionError(f"the point ({x_m}, {y_m}) is not a finite position")
         if g is None:
             raise SessionError("nothing is mapped yet; call find_object to explore first")
-        r, c = g.to_cell(x_m, y_m)
         h, w = g.shape
+        size_y, size_x = h * g.config.resolution_m, w * g.config.resolution_m
+        # checked in meters first: a huge coordinate (1e308) overflows the cell index
+        on_grid = 0.0 <= x_m - g.origin_xy[0] < size_x and 0.0 <= y_m - g.origin_xy[1] < size_y
+        r, c = g.to_cell(x_m, y_m) if on_grid else (-1, -1)
         if not (0 <= r < h and 0 <= c < w) or not (
             g.explored[r, c] or g.known_free[r, c] or g.prior_seen[r, c]
         ):
             x0, x1, y0, y1 = crop_bounds_m(g)
             raise SessionError(
-                f"the point ({x_m:.2f}, {y_m:.2f}) m is outside the mapped area (map images "
+                f"the point ({x_m:.5g}, {y_m:.5g}) m is outside the mapped area (map images "
                 f"span x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f}; see get_value_map)"
             )
         radius = self.navigator.config.local.radius_m

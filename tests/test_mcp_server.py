@@ -201,6 +201,8 @@ async def test_bad_input_is_refused_and_moves_nothing(factory: Factory) -> None:
             ("navigate_to", {"target": 999}, "no mapped object has id 999"),
             ("navigate_to", {"target": "spaceship"}, "no mapped object matches"),
             ("navigate_to", {"target": {"x_m": 500.0, "y_m": 0.0}}, "outside the mapped area"),
+            # regression: the cell index of 1e308 overflowed (an OverflowError, not this)
+            ("navigate_to", {"target": {"x_m": 1e308, "y_m": -1e308}}, "(1e+308, -1e+308) m is"),
             ("navigate_to", {"target": {"x_m": "a", "y_m": 0}}, "valid number"),
             ("list_objects", {"limit": 0}, "greater than or equal to 1"),
             ("list_objects", {"min_confidence": 2}, "less than or equal to 1"),
