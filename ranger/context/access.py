@@ -32,10 +32,13 @@ class VideoAccess:
             )
         if not path.strip() or "\x00" in path:
             raise VideoError("the video path is empty or malformed")
-        p = Path(path).expanduser()
-        if not p.is_absolute():
-            p = self.allowed_dirs[0] / p
-        real = p.resolve()
+        try:
+            p = Path(path).expanduser()
+            if not p.is_absolute():
+                p = self.allowed_dirs[0] / p
+            real = p.resolve()
+        except (RuntimeError, OSError) as err:  # ~unknownuser, a symlink loop, no permission
+            raise VideoError(f"{path}: the path cannot be resolved ({err})") from None
         for d in self.allowed_dirs:
             if real.is_relative_to(d.resolve()):
                 return real

@@ -54,7 +54,12 @@ class VideoConfig:
 
 
 def _image_files(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    try:
+        return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    except OSError as err:  # no permission to list it, or it went away meanwhile
+        raise VideoError(
+            f"{folder.name}: the folder cannot be read ({err.strerror or err})"
+        ) from None
 
 
 def _decode_file(path: Path, cfg: VideoConfig) -> tuple[Iterator[np.ndarray], float, int]:
