@@ -6,11 +6,14 @@ import logging
 import sys
 import warnings
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import typer
 
 from server.settings import ServerSettings, Transport
+
+if TYPE_CHECKING:
+    from ranger.session import RobotSession
 
 LogLevel = Literal["DEBUG", "INFO", "WARNING", "ERROR"]
 
@@ -137,14 +140,27 @@ def serve(
     except ValueError as err:
         typer.secho(f"error: {err}", err=True, fg=typer.colors.RED)
         raise typer.Exit(2) from None
-    run(settings)
+    from ranger.envs.robot.http_env import RobotConnectionError
+    from ranger.perception.models.loading import ModelNotAvailableError
+    from server.app import build_session
+
+    # the robot, the scene and the models before serving: a bad scene file, a sim preset on a
+    # robot, missing weights or a robot that does not answer end here with one line and exit
+    # code 2, not a traceback from inside the server's lifespan
+    try:
+        session = build_session(settings)
+    except (ValueError, OSError, RobotConnectionError, ModelNotAvailableError) as err:
+        typer.secho(f"error: {err}", err=True, fg=typer.colors.RED)
+        raise typer.Exit(2) from None
+    run(settings, session)
 
 
-def run(settings: ServerSettings) -> None:
-    """Run the server until the client goes away (stdio) or it is interrupted (HTTP)."""
-    from server.app import build_server
+def run(settings: ServerSettings, session: RobotSession | None = None) -> None:
+    """Run the server until the client goes away (stdio) or it is interrupted (HTTP);
+    session: the robot session, built already (None: the server's start builds it)."""
+    from server.app import build_server, build_session
 
-    server = build_server(settings)
+    server = build_server(settings, build_session if session is None else lambda _: session)
     if settings.transport == Transport.STDIO:
         server.run("stdio")
         return

@@ -121,6 +121,29 @@ def test_http_refuses_a_public_bind_without_token() -> None:
     assert p.returncode == 2 and "set a bearer token" in p.stderr
 
 
+def test_a_bad_scene_or_robot_fails_at_start_with_one_line(tmp_path: Path) -> None:
+    """Regression: a missing scene file, an out-of-range room count or a robot that does not
+    answer failed inside the server's lifespan, with a full traceback on stderr; they now
+    end the start with 'error: ...' and exit code 2."""
+    cases = [
+        (["--scene-file", str(tmp_path / "none.json")], "file does not exist"),
+        (["--rooms", "99"], "num_rooms must be in 3..8"),
+        (["--robot-url", "http://127.0.0.1:9", "--preset", "paper"], "did not answer"),
+    ]
+    for args, message in cases:
+        p = subprocess.run(
+            [sys.executable, "-m", "server", *args],
+            cwd=ROOT,
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            timeout=180,
+        )
+        assert p.returncode == 2, (args, p.stderr[-2000:])
+        assert "error: " in p.stderr and message in p.stderr, (args, p.stderr[-2000:])
+        assert "Traceback" not in p.stderr and "│" not in p.stderr, args  # no rich box
+
+
 def _inspector() -> list[str]:
     """The MCP Inspector CLI and a Node >= 22.19 that scripts/setup.sh installs in .node/."""
     node_dir = ROOT / ".node" / "node_modules"
