@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -97,6 +98,35 @@ def normalize(v: np.ndarray) -> np.ndarray:
     """Rows scaled to unit length (zero rows stay zero)."""
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     return np.where(n > 0, v / np.maximum(n, 1e-12), 0.0)
+
+
+class TextEmbeddingCache:
+    """The embeddings of the texts seen most recently (at most max_texts: a server answers
+    queries for weeks, and every distinct query text is embedded once). Not thread-safe:
+    the embedders call it under their own lock."""
+
+    def __init__(self, dim: int, max_texts: int = 4096) -> None:
+        self.dim = dim
+        self.max_texts = max(1, max_texts)
+        self._vecs: OrderedDict[str, np.ndarray] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self._vecs)
+
+    def embed(self, texts: Sequence[str], compute: Callable[[list[str]], np.ndarray]) -> np.ndarray:
+        """(N, dim) float32 rows for texts; compute(missing) embeds those not cached."""
+        if not texts:
+            return np.zeros((0, self.dim), dtype=np.float32)
+        found = {t: self._vecs[t] for t in dict.fromkeys(texts) if t in self._vecs}
+        todo = [t for t in dict.fromkeys(texts) if t not in found]
+        if todo:
+            found.update(zip(todo, compute(todo), strict=True))
+        for t in dict.fromkeys(texts):
+            self._vecs[t] = found[t]
+            self._vecs.move_to_end(t)
+        while len(self._vecs) > self.max_texts:
+            self._vecs.popitem(last=False)
+        return np.stack([found[t] for t in texts]).astype(np.float32, copy=False)
 
 
 def pixel_box(box: tuple[float, float, float, float], W: int, H: int) -> tuple[int, int, int, int]:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ranger.perception.base import normalize
+from ranger.perception.base import TextEmbeddingCache, normalize
 
 
 def bundled_minilm_path() -> Path:
@@ -40,28 +40,21 @@ class MiniLMTextEncoder:
         self._tok = AutoTokenizer.from_pretrained(path, local_files_only=True)
         self._model = AutoModel.from_pretrained(path, local_files_only=True).to(device).eval()
         self._device = device
-        self._cache: dict[str, np.ndarray] = {}
         self._lock = threading.Lock()
         self.dim = int(self._model.config.hidden_size)
+        self._cache = TextEmbeddingCache(self.dim)
 
     def encode(self, texts: Sequence[str]) -> np.ndarray:
         """(N, dim) float32 unit vectors (thread-safe: the tokenizer and cache are shared)."""
         with self._lock:
-            return self._encode(texts)
+            return self._cache.embed(texts, self._encode)
 
-    def _encode(self, texts: Sequence[str]) -> np.ndarray:
-        todo = [t for t in dict.fromkeys(texts) if t not in self._cache]
-        if todo:
-            with torch.no_grad():
-                batch = self._tok(
-                    todo, padding=True, truncation=True, max_length=64, return_tensors="pt"
-                ).to(self._device)
-                hidden = self._model(**batch).last_hidden_state
-                mask = batch["attention_mask"].unsqueeze(-1).to(hidden.dtype)
-                emb = (hidden * mask).sum(1) / mask.sum(1).clamp(min=1.0)
-            vecs = normalize(emb.cpu().numpy().astype(np.float32))
-            for t, v in zip(todo, vecs, strict=True):
-                self._cache[t] = v
-        if not texts:
-            return np.zeros((0, self.dim), dtype=np.float32)
-        return np.stack([self._cache[t] for t in texts])
+    def _encode(self, texts: list[str]) -> np.ndarray:
+        with torch.no_grad():
+            batch = self._tok(
+                texts, padding=True, truncation=True, max_length=64, return_tensors="pt"
+            ).to(self._device)
+            hidden = self._model(**batch).last_hidden_state
+            mask = batch["attention_mask"].unsqueeze(-1).to(hidden.dtype)
+            emb = (hidden * mask).sum(1) / mask.sum(1).clamp(min=1.0)
+        return normalize(emb.cpu().numpy().astype(np.float32))

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from ranger.envs.base import Frame
-from ranger.perception.base import normalize, strip_edges
+from ranger.perception.base import TextEmbeddingCache, normalize, strip_edges
 from ranger.perception.models.config import EmbedderConfig
 from ranger.perception.models.loading import RuntimeConfig, load_with_processor
 
@@ -57,7 +57,7 @@ class ClipEmbedder:
         self._processor, self._model, self._device, self._dtype = load_with_processor(
             CLIPModel, CLIPProcessor, config.model, runtime
         )
-        self._cache: dict[str, np.ndarray] = {}
+        self._cache = TextEmbeddingCache(self.dim)
         self._lock = threading.Lock()
 
     @property
@@ -66,19 +66,16 @@ class ClipEmbedder:
 
     def embed_texts(self, texts: Sequence[str]) -> np.ndarray:
         with self._lock:
-            todo = [t for t in dict.fromkeys(texts) if t not in self._cache]
-            if todo:
-                prompts = [self.config.prompt_template.format(t) for t in todo]
-                tok = self._processor.tokenizer(
-                    prompts, padding=True, truncation=True, return_tensors="pt"
-                ).to(self._device)
-                with torch.no_grad():
-                    feats = self._model.get_text_features(**tok).pooler_output
-                vecs = normalize(feats.float().cpu().numpy()).astype(np.float32)
-                self._cache.update(zip(todo, vecs, strict=True))
-            if not texts:
-                return np.zeros((0, self.dim), dtype=np.float32)
-            return np.stack([self._cache[t] for t in texts])
+            return self._cache.embed(texts, self._embed_texts)
+
+    def _embed_texts(self, texts: list[str]) -> np.ndarray:
+        prompts = [self.config.prompt_template.format(t) for t in texts]
+        tok = self._processor.tokenizer(
+            prompts, padding=True, truncation=True, return_tensors="pt"
+        ).to(self._device)
+        with torch.no_grad():
+            feats = self._model.get_text_features(**tok).pooler_output
+        return normalize(feats.float().cpu().numpy()).astype(np.float32)
 
     def _embed_images(self, images: Sequence[np.ndarray]) -> np.ndarray:
         out = []
