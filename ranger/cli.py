@@ -362,9 +362,10 @@ def demo(
         env.reset()
         typer.echo(f"\nfind {query!r} from a random start")
     nav = build_sim_navigator(nav_preset, env, MiniLMTextEncoder(), seed=seed)
+    from ranger.envs.base import Action
 
     def show(ev: StepEvent) -> None:
-        if ev.step % 20 == 0 or ev.action.value == "stop":
+        if ev.step % 20 == 0 or ev.action is Action.STOP:
             typer.echo(
                 f"  step {ev.step:3d}  {ev.mode:<8} {ev.action.value:<12} at ({ev.pose.x_m:5.2f}, {ev.pose.y_m:5.2f})  -> {ev.target}"
             )

@@ -171,8 +171,9 @@ class NavResult:
 
 @dataclass(frozen=True)
 class PlanPreview:
-    """A dry run: the mode and target the planner would pick now, its position (meters) and
-    the travel distance on the current map (None when unreachable)."""
+    """A dry run: the mode and target the planner would pick now, its position (world x, y
+    in meters; None, with mode "none", when there is nothing to head for) and the travel
+    distance on the current map (meters; None when unreachable)."""
 
     mode: str
     target: str

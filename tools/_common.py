@@ -305,7 +305,7 @@ def navigation_result(
         )
         dist = f", {p.distance_m:.1f} m away" if p.distance_m is not None else ""
         head = "Not moved yet" if gated else "Dry run (the robot did not move)"
-        if p.mode == "none":
+        if p.target_xy is None:  # nothing to head for
             text = f"{head}: nothing reachable to head for."
         else:
             text = f"{head}: would head for {p.target} ({p.mode}){dist}."

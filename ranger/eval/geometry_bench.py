@@ -12,6 +12,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
+from types import MappingProxyType
 
 import numpy as np
 
@@ -32,10 +33,12 @@ from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import build_perception, get_preset
 
 #: the backends compared: the RGB-only SLAM and its dead-reckoning ablation
-DEFAULT_BACKENDS: Mapping[str, MonocularSlamConfig] = {
-    "rgb": MonocularSlamConfig(),
-    "dead-reckoning": MonocularSlamConfig(visual_correction=False, loop_closure=False),
-}
+DEFAULT_BACKENDS: Mapping[str, MonocularSlamConfig] = MappingProxyType(
+    {
+        "rgb": MonocularSlamConfig(),
+        "dead-reckoning": MonocularSlamConfig(visual_correction=False, loop_closure=False),
+    }
+)
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,6 @@ in the memory without moving (about 0.5 MB a keyframe at 320 px).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -72,13 +71,6 @@ def point_strips(
     u = intrinsics.fx * cam[:, 0] / np.maximum(cam[:, 2], 1e-6) + intrinsics.cx
     k = np.searchsorted(strip_edges(intrinsics.width, n), u, side="right") - 1
     return np.clip(k, 0, n - 1).astype(np.int8)
-
-
-def pose_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Translation (m) + 0.5 m per radian between the optical axes of two camera poses."""
-    t = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
-    cos = float(np.clip(a[:3, 2] @ b[:3, 2], -1.0, 1.0))
-    return t + 0.5 * math.acos(cos)
 
 
 class KeyframeMemory:

@@ -27,6 +27,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from ranger.envs.base import Action
 from ranger.mapping.object_map import MappedObject
 from ranger.navigator import Navigator, StepEvent
 from ranger.viz.maps import encode_jpeg, fit_within, render_nav_map, render_value_map
@@ -176,7 +177,7 @@ class RerunLogger:
             new_kfs = [kf for kf in nav.memory if kf.index not in self._keyframes_logged]
             objects = list(nav.objects)
             grids = nav.grids
-            maps_due = ev.step % self.config.map_every == 0 or ev.action.value == "stop"
+            maps_due = ev.step % self.config.map_every == 0 or ev.action is Action.STOP
             nav_img = value_img = None
             if grids is not None and maps_due:
                 nav_img = render_nav_map(grids, nav.trajectory, objects, ev.target_xy)
@@ -213,7 +214,7 @@ class RerunLogger:
             self._log_keyframe(kf.index, kf.T_world_cam, kf.points_world)
             self._keyframes_logged.add(kf.index)
         if objects and (
-            ev.step - self._objects_at >= self.config.objects_every or ev.action.value == "stop"
+            ev.step - self._objects_at >= self.config.objects_every or ev.action is Action.STOP
         ):
             self._objects_at = ev.step
             self._log_objects(objects)

@@ -13,7 +13,6 @@ import numpy as np
 
 from ranger.envs.sim.materials import Pattern
 
-_SOLID = int(Pattern.SOLID)
 _PAINT = int(Pattern.PAINT)
 _WOOD = int(Pattern.WOOD)
 _TILE = int(Pattern.TILE)
