@@ -50,11 +50,14 @@ from ranger.perception.base import (
 from ranger.planning.arrival import Arrival
 from ranger.planning.fmm import FMMPlanner, LocalPlannerConfig, Pose2D
 from ranger.planning.high_level import (
+    BanReason,
     HierarchicalPlanner,
     Mode,
     PlanContext,
     PlannerConfig,
     Target,
+    TargetKey,
+    TargetKind,
     disk_mask,
 )
 
@@ -874,7 +877,7 @@ class Navigator:
                 # the map says free but the robot keeps bumping: give this target up
                 self._blocked_in_row = 0
                 if goal_emb is not None and target.mode == Mode.EXPLORE:
-                    self.planner.ban(target.key, "blocked")
+                    self.planner.ban(target.key, BanReason.BLOCKED)
                     continue
                 return Action.TURN_LEFT, target, target.mode.value
             if plan.action is None:
@@ -888,7 +891,7 @@ class Navigator:
                         reach = self.local.reach_field(g, pose, include=include)
                         continue
                     return None, target, target.mode.value
-                self.planner.ban(target.key, "unreachable")
+                self.planner.ban(target.key, BanReason.UNREACHABLE)
                 continue
             if pose.pitch_rad < -0.1:
                 return Action.LOOK_UP, target, target.mode.value
@@ -936,7 +939,7 @@ class Navigator:
         if isinstance(fixed, tuple):
             return Target(
                 Mode.NAVIGATE,
-                "point",
+                TargetKey(TargetKind.POINT),
                 disk_mask(self.grids, fixed, 0.25),
                 fixed,
                 None,

@@ -13,7 +13,14 @@ from ranger.mapping.ground_contact import GroundContactConfig, SeenFoot
 from ranger.mapping.object_map import MappedObject, ObjectMap, ObjectObservation
 from ranger.planning.arrival import Arrival
 from ranger.planning.fmm import Pose2D
-from ranger.planning.high_level import HierarchicalPlanner, Mode, Target
+from ranger.planning.high_level import (
+    BanReason,
+    HierarchicalPlanner,
+    Mode,
+    Target,
+    frontier_key,
+    object_key,
+)
 
 
 def _grids() -> OccupancyGrids:
@@ -27,7 +34,7 @@ def _cube(x_m: float, y_m: float, z_m: float = 0.4) -> np.ndarray:
 
 
 def _target(g: OccupancyGrids, mode: Mode, xy: tuple[float, float], oid: int | None) -> Target:
-    key = f"object:{oid}" if oid is not None else "frontier:1:1"
+    key = object_key(oid) if oid is not None else frontier_key((10, 10))
     return Target(mode, key, np.zeros(g.shape, dtype=bool), xy, object_id=oid)
 
 
@@ -45,7 +52,7 @@ def test_a_frontier_reached_is_visited() -> None:
     arrival = Arrival(GroundContactConfig(), verify_looks=16, tau_obs=4, radius_m=0.18)
     t = _target(g, Mode.EXPLORE, (1.0, 0.0), None)
     assert arrival.act(Pose2D(0.0, 0.0, 0.0), t, 0, planner, ObjectMap(), g, []) is None
-    assert planner.blacklist[t.key] == "visited"
+    assert planner.blacklist[t.key] == BanReason.VISITED
 
 
 def test_a_goal_is_faced_then_stopped_at() -> None:
@@ -73,7 +80,7 @@ def test_an_unconfirmed_video_object_is_given_up_after_the_looks() -> None:
     # looks to both sides, two turns each way
     assert turns == [Action.TURN_LEFT] * 2 + [Action.TURN_RIGHT] * 2 + [Action.TURN_LEFT]
     assert arrival.act(pose, t, 5, planner, objects, g, []) is None
-    assert planner.blacklist[t.key] == "not confirmed on arrival"
+    assert planner.blacklist[t.key] == BanReason.NOT_CONFIRMED
     assert objects.get(oid) is None  # the video's object is dropped, not kept as seen
 
 

@@ -19,6 +19,7 @@ from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig, poin
 from ranger.perception.base import strip_edges
 from ranger.planning.fmm import FMMPlanner, Pose2D, line_free
 from ranger.planning.high_level import (
+    BanReason,
     HierarchicalPlanner,
     Mode,
     PlanContext,
@@ -27,6 +28,7 @@ from ranger.planning.high_level import (
     approach_mask,
     disk_mask,
     frontier_value,
+    object_key,
 )
 from ranger.presets import get_preset
 
@@ -194,12 +196,12 @@ def test_priority_and_blacklist() -> None:
     # seen tau_obs times, mostly missed -> false positive, blacklisted
     strong.n_in_view, strong.n_missed = 3, 3
     t = planner.select(_ctx(g, [strong]))
-    assert "object:1" in planner.blacklist and (t is None or t.object_id != 1)
+    assert object_key(1) in planner.blacklist and (t is None or t.object_id != 1)
     # regression: a ban from early misses (far, cut off) stayed after the object had been
     # detected dozens of times; the ban follows the evidence
     strong.n_detections, strong.n_in_view = 10, 8
     t = planner.select(_ctx(g, [strong]))
-    assert "object:1" not in planner.blacklist
+    assert object_key(1) not in planner.blacklist
     assert t is not None and t.mode == Mode.GOAL and t.object_id == 1
     # a target that stays unreached past the budget is blacklisted
     planner = HierarchicalPlanner(PlannerConfig(budget_steps=5, budget_steps_per_m=0.0))
@@ -207,7 +209,7 @@ def test_priority_and_blacklist() -> None:
     assert first is not None
     for _ in range(6):
         planner.select(_ctx(g, []))
-    assert planner.blacklist.get(first.key) == "unreached within the step budget"
+    assert planner.blacklist.get(first.key) == BanReason.OVER_BUDGET
     # the budget grows with the path when chosen (a far goal a video showed needs longer)
     planner = HierarchicalPlanner(PlannerConfig(budget_steps=5, budget_steps_per_m=6.0))
     ctx = _ctx(g, [])
@@ -220,7 +222,7 @@ def test_priority_and_blacklist() -> None:
     assert first.key not in planner.blacklist
     for _ in range(int(6.0 * d0)):
         planner.select(_ctx(g, []))
-    assert planner.blacklist.get(first.key) == "unreached within the step budget"
+    assert planner.blacklist.get(first.key) == BanReason.OVER_BUDGET
 
 
 def test_forgiving_frontiers_keeps_object_bans() -> None:
@@ -231,15 +233,15 @@ def test_forgiving_frontiers_keeps_object_bans() -> None:
     planner = HierarchicalPlanner(PlannerConfig())
     first = planner.select(_ctx(g, []))
     assert first is not None and first.mode == Mode.EXPLORE
-    planner.ban(first.key, "blocked")
-    planner.ban("object:3", "failed verification")
-    planner.ban("object:4", "no progress")  # regression: a goal given up at a doorway
+    planner.ban(first.key, BanReason.BLOCKED)
+    planner.ban(object_key(3), BanReason.FAILED_VERIFICATION)
+    planner.ban(object_key(4), BanReason.NO_PROGRESS)  # regression: a goal given up at a doorway
     assert planner.select(_ctx(g, [])) is None  # the only frontier is banned
     assert planner.forgive_frontiers()
     again = planner.select(_ctx(g, []))
     assert again is not None and again.key == first.key
     # the object whose way was blocked gets a second chance, the false positive does not
-    assert planner.blacklist == {"object:3": "failed verification"}
+    assert planner.blacklist == {object_key(3): BanReason.FAILED_VERIFICATION}
     assert not HierarchicalPlanner(PlannerConfig()).forgive_frontiers()
 
 
@@ -514,13 +516,13 @@ def test_object_given_up_is_retried_when_seen_close() -> None:
     goal_feat = np.array([1.0, 0.0], np.float32)
     near = _object(np.array([[0.6, 0.0, 0.4], [0.65, 0.0, 0.4]]), goal_feat, 0.9, oid=1)
     planner = HierarchicalPlanner(PlannerConfig())
-    planner.ban("object:1", "no progress")
+    planner.ban(object_key(1), BanReason.NO_PROGRESS)
     near.last_step = 3  # detected at an earlier step: the ban stays
     assert planner.select(_ctx(g, [near], step=5)) is None  # (a closed room: nothing else)
-    assert "object:1" in planner.blacklist
+    assert object_key(1) in planner.blacklist
     near.last_step = 5  # detected now, close by: tried again
     t = planner.select(_ctx(g, [near], step=5))
-    assert t is not None and t.object_id == 1 and "object:1" not in planner.blacklist
+    assert t is not None and t.object_id == 1 and object_key(1) not in planner.blacklist
 
 
 def test_a_detour_restarts_the_progress_count() -> None:
@@ -547,7 +549,7 @@ def test_a_detour_restarts_the_progress_count() -> None:
         assert t is not None and t.object_id == 1, k
     for _ in range(5):  # then it gets no nearer
         t = planner.select(at(-0.4))
-    assert planner.blacklist.get("object:1") == "no progress"
+    assert planner.blacklist.get(object_key(1)) == BanReason.NO_PROGRESS
 
 
 def test_the_object_being_approached_keeps_the_goal() -> None:

@@ -19,7 +19,7 @@ from ranger.mapping.grids import OccupancyGrids
 from ranger.mapping.ground_contact import GroundContactConfig, SeenFoot, foot_ahead
 from ranger.mapping.object_map import MappedObject, ObjectMap
 from ranger.planning.fmm import Pose2D, turn_toward
-from ranger.planning.high_level import HierarchicalPlanner, Mode, Target
+from ranger.planning.high_level import BanReason, HierarchicalPlanner, Mode, Target, TargetKey
 
 _FACE_TOLERANCE_RAD = math.radians(25)
 _LEVEL_RAD = 0.1  # a pitch within this of level counts as level
@@ -42,10 +42,10 @@ class Arrival:
         self.radius_m = radius_m
         self._closing_steps = 0
         self._closing_xy: tuple[float, float] = (0.0, 0.0)  # the foot those steps go to
-        self._close_key: str | None = None
+        self._close_key: TargetKey | None = None
         self._close_rounds = 0
         self._close_confirmed = False  # the latest look saw the target's foot in range
-        self._look_key: str | None = None  # the target the verification looks are for
+        self._look_key: TargetKey | None = None  # the target the verification looks are for
         self._looks = 0
 
     def act(
@@ -62,7 +62,7 @@ class Arrival:
         (frontier). None: nothing more to do here (the planner picks anew). step: the
         navigator's step count (it sets the side of the verification looks)."""
         if target.mode == Mode.EXPLORE:
-            planner.ban(target.key, "visited")
+            planner.ban(target.key, BanReason.VISITED)
             return None
         turn = turn_toward(pose, target.xy[0], target.xy[1], _FACE_TOLERANCE_RAD)
         # closing in on the target's foot faces the foot, which may lie off its mapped centre
@@ -90,7 +90,7 @@ class Arrival:
             self._look_key, self._looks = target.key, 0
         self._looks += 1
         if o is not None and (o.n_in_view >= self.tau_obs * 2 or self._looks > self.verify_looks):
-            planner.ban(target.key, "not confirmed on arrival")
+            planner.ban(target.key, BanReason.NOT_CONFIRMED)
             if o.unverified:
                 objects.remove(o.id)  # a video's object that is not (or no longer) there
             return None
@@ -100,7 +100,7 @@ class Arrival:
         self,
         pose: Pose2D,
         o: MappedObject,
-        key: str,
+        key: TargetKey,
         grids: OccupancyGrids,
         feet: Sequence[SeenFoot],
     ) -> Action | None:

@@ -26,9 +26,48 @@ import numpy as np
 from ranger.mapping.grids import Frontier, OccupancyGrids
 from ranger.mapping.object_map import MappedObject
 
-FAILED_VERIFICATION = "failed verification"
+
+class TargetKind(StrEnum):
+    FRONTIER = "frontier"
+    OBJECT = "object"
+    POINT = "point"
+
+
+@dataclass(frozen=True)
+class TargetKey:
+    """What a target stands for, as the blacklist and the arrival state know it: a frontier
+    by its 10-cell bin (row, col), an object by its id, a point (go_to) by nothing."""
+
+    kind: TargetKind
+    index: tuple[int, ...] = ()
+
+    def __str__(self) -> str:
+        return ":".join([self.kind.value, *(str(i) for i in self.index)])
+
+
+def object_key(object_id: int) -> TargetKey:
+    return TargetKey(TargetKind.OBJECT, (object_id,))
+
+
+def frontier_key(cell: tuple[int, int]) -> TargetKey:
+    """The key of the frontier whose target cell (row, col) this is (bins of 10 cells)."""
+    return TargetKey(TargetKind.FRONTIER, (cell[0] // 10, cell[1] // 10))
+
+
+class BanReason(StrEnum):
+    """Why a target is on the blacklist."""
+
+    VISITED = "visited"  # a frontier reached
+    BLOCKED = "blocked"  # the robot kept bumping on the way
+    UNREACHABLE = "unreachable"
+    NO_PROGRESS = "no progress"
+    OVER_BUDGET = "unreached within the step budget"
+    FAILED_VERIFICATION = "failed verification"  # seen often, detected less often than not
+    NOT_CONFIRMED = "not confirmed on arrival"
+
+
 #: object bans that a second chance may lift (the way there was blocked, not the object)
-_RETRIABLE = frozenset({"no progress", "unreached within the step budget", "unreachable"})
+_RETRIABLE = frozenset({BanReason.NO_PROGRESS, BanReason.OVER_BUDGET, BanReason.UNREACHABLE})
 #: a frontier with a cell this close (meters) to the current exploration target's position
 #: is that target (its cells drift as the map grows)
 _SAME_FRONTIER_M = 1.0
@@ -98,7 +137,7 @@ class Target:
     """Where to go: a goal cell set on the grid and what it stands for."""
 
     mode: Mode
-    key: str
+    key: TargetKey
     goal_mask: np.ndarray
     xy: tuple[float, float]
     object_id: int | None = None
@@ -191,7 +230,7 @@ def object_target(
     c = o.center
     return Target(
         mode,
-        f"object:{o.id}",
+        object_key(o.id),
         approach_mask(grids, o.points, approach_m, standable, own_margin_m),
         (float(c[0]), float(c[1])),
         o.id,
@@ -233,7 +272,7 @@ class HierarchicalPlanner:
     """Stateful per episode (current target, blacklist)."""
 
     config: PlannerConfig = field(default_factory=PlannerConfig)
-    blacklist: dict[str, str] = field(default_factory=dict)
+    blacklist: dict[TargetKey, BanReason] = field(default_factory=dict)
     _current: Target | None = None
     _since: int = 0
     _budget: float = math.inf
@@ -268,7 +307,7 @@ class HierarchicalPlanner:
         keys = [
             k
             for k, why in self.blacklist.items()
-            if k.startswith("frontier:") or (k.startswith("object:") and why in _RETRIABLE)
+            if k.kind is TargetKind.FRONTIER or (k.kind is TargetKind.OBJECT and why in _RETRIABLE)
         ]
         for k in keys:
             del self.blacklist[k]
@@ -276,7 +315,7 @@ class HierarchicalPlanner:
         self._banned_xy.clear()
         return had
 
-    def ban(self, key: str, reason: str) -> None:
+    def ban(self, key: TargetKey, reason: BanReason) -> None:
         self.blacklist[key] = reason
         if self._current is not None and self._current.key == key:
             if self._current.mode == Mode.EXPLORE:
@@ -332,17 +371,17 @@ class HierarchicalPlanner:
             ):
                 self._best_distance, self._last_progress = d, self._since
             if self._since > self._budget:
-                self.ban(self._current.key, "unreached within the step budget")
+                self.ban(self._current.key, BanReason.OVER_BUDGET)
             elif self._since - self._last_progress > c.stall_steps:
-                self.ban(self._current.key, "no progress")
+                self.ban(self._current.key, BanReason.NO_PROGRESS)
         for o in ctx.objects:
-            key = f"object:{o.id}"
+            key = object_key(o.id)
             if not self.matches(o, ctx):
                 continue
             fp = self.is_false_positive(o)
             if key not in self.blacklist and fp:
-                self.ban(key, FAILED_VERIFICATION)
-            elif not fp and self.blacklist.get(key) == FAILED_VERIFICATION:
+                self.ban(key, BanReason.FAILED_VERIFICATION)
+            elif not fp and self.blacklist.get(key) == BanReason.FAILED_VERIFICATION:
                 # the detector missed it for a while (far, cut off, occluded) and has since
                 # seen it more often than not: the evidence reversed, so does the ban
                 del self.blacklist[key]
@@ -355,7 +394,7 @@ class HierarchicalPlanner:
         candidates = [
             o
             for o in ctx.objects
-            if f"object:{o.id}" not in self.blacklist and self.matches(o, ctx)
+            if object_key(o.id) not in self.blacklist and self.matches(o, ctx)
         ]
         confident = [o for o in candidates if o.confidence >= c.sigma_obj]
         pick = self._nearest_object(confident, Mode.GOAL, ctx)
@@ -398,14 +437,14 @@ class HierarchicalPlanner:
 
     def _frontier(self, ctx: PlanContext, use_prior: bool = True) -> Target | None:
         c = self.config
-        scored: list[tuple[float, Frontier, str]] = []
+        scored: list[tuple[float, Frontier, TargetKey]] = []
         vals = ctx.values
         finite = vals[np.isfinite(vals)]
         prior = float(np.median(finite)) if finite.size else 0.0
         cur = self._current
         arrived: list[tuple[float, float]] = []
         for f in ctx.grids.frontiers(use_prior):
-            key = f"frontier:{f.target_cell[0] // 10}:{f.target_cell[1] // 10}"
+            key = frontier_key(f.target_cell)
             if key in self.blacklist or self._near_ban(f.target_xy, self._banned_xy):
                 continue
             # only the frontier cells the robot can stand on count; one at its feet is visited
