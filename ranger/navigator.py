@@ -116,7 +116,9 @@ class NavigatorSettings:
 @dataclass(frozen=True)
 class StepEvent:
     """Emitted after every action: what the navigator did and why. step counts every
-    action since reset(); step_in_call those of the running find / go_to."""
+    action since reset(); step_in_call those of the running find / go_to; pose: after the
+    action (map frame, meters and radians); target_xy: the target's point (meters);
+    step_ms: the agent-side time of the step."""
 
     step: int
     step_in_call: int

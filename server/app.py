@@ -85,7 +85,7 @@ def _sim_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator,
 
 
 def _robot_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigator, str]:
-    from ranger.envs.robot.http_env import HttpRobotConfig, HttpRobotEnv
+    from ranger.envs.robot.http_env import HttpRobotConfig, HttpRobotEnv, MotionMode
     from ranger.envs.robot.motion import ACTION_PROFILES
     from ranger.envs.robot.rosbridge_env import RosbridgeConfig, RosbridgeEnv, RosTopics
     from ranger.presets import build_robot_navigator
@@ -105,7 +105,9 @@ def _robot_navigator(settings: ServerSettings, preset: Preset) -> tuple[Navigato
         )
         robot = RosbridgeEnv(RosbridgeConfig(url, topics, profile=profile))
     else:
-        robot = HttpRobotEnv(HttpRobotConfig(url, mode=settings.robot_mode, profile=profile))
+        robot = HttpRobotEnv(
+            HttpRobotConfig(url, mode=MotionMode(settings.robot_mode), profile=profile)
+        )
     try:
         nav = build_robot_navigator(
             preset, robot, seed=settings.start_seed, step=(profile.forward_m, profile.turn_deg)

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from enum import StrEnum
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, get_args, get_origin, get_type_hints
 
 if TYPE_CHECKING:
     from ranger.presets import Preset
@@ -87,8 +87,11 @@ class ServerSettings:
             raise ValueError(
                 f"unknown robot_profile {self.robot_profile!r}; known: {', '.join(ACTION_PROFILES)}"
             )
-        if self.robot_mode not in ("action", "velocity"):
-            raise ValueError(f"robot_mode must be 'action' or 'velocity', got {self.robot_mode!r}")
+        from ranger.envs.robot.http_env import MotionMode
+
+        if self.robot_mode not in tuple(MotionMode):
+            modes = " or ".join(repr(m.value) for m in MotionMode)
+            raise ValueError(f"robot_mode must be {modes}, got {self.robot_mode!r}")
         if self.robot_url is not None and not self.robot_url.startswith(_ROBOT_URL_SCHEMES):
             raise ValueError(
                 "robot_url must start with http:// or https:// (HTTP robot bridge) or ws:// "
@@ -135,24 +138,26 @@ class ServerSettings:
 
 
 def _parse(name: str, raw: str, cls: type[ServerSettings]) -> object:
-    default = getattr(cls(), name)
+    """raw (an environment variable's text) as the type the field is declared with."""
+    kind = get_type_hints(cls)[name]
+    args = [a for a in get_args(kind) if a is not type(None)]
+    if args and get_origin(kind) is not tuple:  # X | None
+        kind = args[0]
     try:
-        if name in ("rooms", "max_motion_calls"):
-            return int(raw)
-        if isinstance(default, bool):
+        if kind is bool:
             if raw.lower() not in ("1", "0", "true", "false", "yes", "no"):
                 raise ValueError(raw)
             return raw.lower() in ("1", "true", "yes")
-        if isinstance(default, int):
+        if kind is int:
             return int(raw)
-        if isinstance(default, Transport):
-            return Transport(raw)
-        if name in ("scene_file", "output_dir"):
-            return Path(raw)
-        if name == "video_dirs":
-            return tuple(Path(p) for p in raw.split(os.pathsep) if p)
-        if isinstance(default, float):
+        if kind is float:
             return float(raw)
+        if kind is Path:
+            return Path(raw)
+        if get_origin(kind) is tuple:  # tuple[Path, ...]: the OS path separator between
+            return tuple(Path(p) for p in raw.split(os.pathsep) if p)
+        if isinstance(kind, type) and issubclass(kind, StrEnum):
+            return kind(raw)
         return raw
     except ValueError:
         raise ValueError(f"RANGER_{name.upper()}={raw!r} is not a valid value") from None

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import base64
 import math
+import os
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -27,7 +28,7 @@ from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import build_sim_navigator, get_preset
 from ranger.session import ConfirmationRequest, RobotSession, SafetyLimits
 from server.app import build_server, build_session
-from server.settings import ServerSettings
+from server.settings import ServerSettings, Transport
 
 pytestmark = pytest.mark.anyio
 
@@ -421,6 +422,26 @@ def test_settings_from_env_and_http_needs_a_token_off_loopback() -> None:
         max_steps=50,
     )
     assert (s.scene_seed, s.dry_run, s.max_motion_calls, s.max_steps) == (3, True, 2, 50)
+    # every field takes its declared type (parsed by type, not by the field's name)
+    typed = ServerSettings.from_env(
+        {
+            "RANGER_ROOMS": "5",
+            "RANGER_SCENE_FILE": "/tmp/scene.json",
+            "RANGER_MAX_VIDEO_S": "12.5",
+            "RANGER_VIDEO_DIRS": os.pathsep.join(["/tmp", "/"]),
+            "RANGER_OUTPUT_DIR": "/tmp/out",
+            "RANGER_TRANSPORT": "http",
+            "RANGER_ROBOT_MODE": "velocity",
+        }
+    )
+    assert typed.rooms == 5 and typed.scene_file == Path("/tmp/scene.json")
+    assert typed.max_video_s == 12.5 and typed.video_dirs == (Path("/tmp"), Path("/"))
+    assert typed.output_dir == Path("/tmp/out") and typed.transport is Transport.HTTP
+    assert typed.robot_mode == "velocity"
+    with pytest.raises(ValueError, match="RANGER_ROOMS='many' is not a valid value"):
+        ServerSettings.from_env({"RANGER_ROOMS": "many"})
+    with pytest.raises(ValueError, match="robot_mode must be 'action' or 'velocity'"):
+        ServerSettings.from_env({"RANGER_ROBOT_MODE": "teleport"})
     with pytest.raises(ValueError, match="RANGER_PORT='x' is not a valid value"):
         ServerSettings.from_env({"RANGER_PORT": "x"})
     with pytest.raises(ValueError, match="set a bearer token"):

@@ -21,6 +21,7 @@ from ranger.envs.base import Action
 from ranger.envs.robot.http_env import (
     HttpRobotConfig,
     HttpRobotEnv,
+    MotionMode,
     RobotConnectionError,
     RobotFrameError,
 )
@@ -124,10 +125,10 @@ def test_client_reads_frames_depth_and_odometry(bridge: BridgeServer) -> None:
 
 def test_velocity_mode_and_caps(bridge: BridgeServer) -> None:
     with pytest.raises(ValueError, match="over the cap"):
-        HttpRobotConfig(bridge.url, mode="velocity", profile=ActionProfile(linear_m_s=2.0))
+        HttpRobotConfig(bridge.url, mode=MotionMode.VELOCITY, profile=ActionProfile(linear_m_s=2.0))
     with pytest.raises(ValueError, match="over the cap"):
         MotionLimits().check(0.1, 0.0, 10.0)
-    env = _client(bridge.url, mode="velocity")
+    env = _client(bridge.url, mode=MotionMode.VELOCITY)
     try:
         truth = bridge.bridge.env.privileged
         yaw = truth.state.yaw_rad

@@ -52,7 +52,8 @@ class GridConfig:
 
 @dataclass(frozen=True, eq=False)
 class Frontier:
-    """A frontier cluster: its cells (row, col), size and the target cell nearest its centroid."""
+    """A frontier cluster: its cells (row, col), size and the target cell nearest its centroid
+    (target_xy: that cell's centre, world x, y in meters)."""
 
     cells: np.ndarray
     target_cell: tuple[int, int]

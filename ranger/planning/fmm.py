@@ -38,7 +38,8 @@ class LocalPlannerConfig:
 @dataclass(frozen=True, eq=False)
 class LocalPlan:
     """action is None when the goal cannot be reached; distance_m is the travel distance
-    on the map (inf when unreachable)."""
+    on the map (inf when unreachable); subgoal_xy: the point the action heads for (world
+    x, y in meters)."""
 
     action: Action | None
     distance_m: float

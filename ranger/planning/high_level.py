@@ -134,7 +134,8 @@ class PlannerConfig:
 
 @dataclass(frozen=True, eq=False)
 class Target:
-    """Where to go: a goal cell set on the grid and what it stands for."""
+    """Where to go: a goal cell set on the grid and what it stands for; xy: the point it is
+    about (world x, y in meters: an object's centre, a frontier's target cell)."""
 
     mode: Mode
     key: TargetKey

@@ -13,6 +13,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import httpx
@@ -23,6 +24,14 @@ from ranger.envs.base import Action, Frame
 from ranger.envs.robot.motion import ActionProfile, MotionLimits
 from ranger.envs.robot.protocol import RobotInfo, decode_depth, decode_image, parse_pose
 from ranger.envs.robot.safety import Watchdog
+
+
+class MotionMode(StrEnum):
+    """How the robot is driven: the bridge's discrete action API, or timed velocity
+    commands (the bridge announces which it offers)."""
+
+    ACTION = "action"
+    VELOCITY = "velocity"
 
 
 class RobotConnectionError(RuntimeError):
@@ -46,7 +55,7 @@ class HttpRobotConfig:
     read_retries: int = 3
     backoff_s: float = 0.1
     watchdog_s: float = 5.0
-    mode: str = "action"
+    mode: MotionMode = MotionMode.ACTION
     profile: ActionProfile = field(default_factory=ActionProfile)
     limits: MotionLimits = field(default_factory=MotionLimits)
     camera_hfov_deg: float = 79.0
@@ -56,7 +65,7 @@ class HttpRobotConfig:
             raise ValueError(
                 f"robot URL must start with http:// or https://, got {self.base_url!r}"
             )
-        if self.mode not in ("action", "velocity"):
+        if self.mode not in tuple(MotionMode):
             raise ValueError(f"mode must be 'action' or 'velocity', got {self.mode!r}")
         if (
             self.read_retries < 0
@@ -134,7 +143,7 @@ class HttpRobotEnv:
         action = Action(action)
         if action == Action.STOP:
             return  # the end of an episode, not a motion
-        if self.config.mode == "action":
+        if self.config.mode == MotionMode.ACTION:
             body: dict[str, Any] = {"action": action.value}
             path = "/v1/action"
         else:
