@@ -511,6 +511,8 @@ class RobotSession:
         """The value map of a free-text goal over what is mapped now (nothing moves)."""
         nav = self.navigator
         query = check_query(query)
+        if top_k < 1:
+            raise SessionError(f"top_k must be >= 1, got {top_k}")
         with nav.lock:
             values = nav.value_map(query)
             g = nav.grids

@@ -180,6 +180,9 @@ def test_only_allowed_folders_are_read(tmp_path: Path) -> None:
             access.resolve(bad)
     with pytest.raises(VideoError, match="reads no videos"):
         VideoAccess().resolve("a.mp4")
+    # regression: a zero frame rate for folders divided by zero when a folder was opened
+    with pytest.raises(ValueError, match="image_folder_fps"):
+        VideoConfig(image_folder_fps=0.0)
     # regression: these escaped as RuntimeError ("preview_video failed: RuntimeError ...")
     (ok / "loop.mp4").symlink_to(ok / "loop.mp4")
     for bad in ("~no_such_user_ranger/a.mp4", "loop.mp4"):

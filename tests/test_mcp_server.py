@@ -26,7 +26,7 @@ from ranger.perception.models.config import ModelPerceptionConfig
 from ranger.perception.models.loading import ModelNotAvailableError
 from ranger.perception.text_encoder import MiniLMTextEncoder
 from ranger.presets import build_sim_navigator, get_preset
-from ranger.session import ConfirmationRequest, RobotSession, SafetyLimits
+from ranger.session import ConfirmationRequest, RobotSession, SafetyLimits, SessionError
 from server.app import build_server, build_session
 from server.settings import ServerSettings, Transport
 
@@ -225,6 +225,39 @@ async def test_bad_input_is_refused_and_moves_nothing(factory: Factory) -> None:
         assert after.structured_content == before.structured_content  # nothing moved
 
 
+async def test_a_map_that_cannot_be_saved_loses_nothing(
+    factory: Factory, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Regression: the map PNG's temporary file stayed behind when the rename failed, and an
+    error other than OSError while encoding the map turned the motion's result into an
+    error after the robot had moved."""
+    out = tmp_path / "maps"
+    async with _client(factory, output_dir=out) as c:
+        r = await c.call_tool("find_object", {"query": "bed", "max_steps": 2})
+        assert not r.is_error and r.structured_content is not None
+        saved = r.structured_content["map_file"]
+        assert saved is not None and Path(saved).is_file()
+
+        def refuse(self: Path, target: Path) -> Path:
+            raise OSError("disk full")
+
+        with monkeypatch.context() as m:
+            m.setattr(Path, "replace", refuse)
+            r = await c.call_tool("find_object", {"query": "bed", "max_steps": 2})
+        assert not r.is_error and r.structured_content is not None
+        assert r.structured_content["map_file"] is None
+        assert sorted(p.name for p in out.iterdir()) == [Path(saved).name]  # no .tmp left
+
+        def broken(self: RobotSession) -> bytes:
+            raise RuntimeError("PNG encoder failed")
+
+        with monkeypatch.context() as m:
+            m.setattr(RobotSession, "nav_map_png", broken)
+            r = await c.call_tool("find_object", {"query": "bed", "max_steps": 2})
+        assert not r.is_error and r.structured_content is not None
+        assert r.structured_content["steps"] >= 1 and r.structured_content["map_file"] is None
+
+
 async def test_point_inside_a_wall_is_refused(world: SimWorld, text: MiniLMTextEncoder) -> None:
     env = SimEnv(world, seed=0)
     env.reset(_bed_start(world))
@@ -240,6 +273,9 @@ async def test_point_inside_a_wall_is_refused(world: SimWorld, text: MiniLMTextE
         r = await c.call_tool("navigate_to", {"target": {"x_m": x, "y_m": y}})
         assert r.is_error and "wall or obstacle" in _text(r)
         assert await _steps(c) == steps
+    # the library call checks what the tool's schema checks (top_k 0 gave a wrong slice)
+    with pytest.raises(SessionError, match="top_k must be >= 1"):
+        session.value_map("bed", top_k=0)
 
 
 async def test_cancel_stops_the_robot_and_the_next_call_works(factory: Factory) -> None:

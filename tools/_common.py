@@ -59,7 +59,7 @@ def save_map(ctx: Context[Any], tool: str, out: object) -> str | None:
         return None
     try:
         return _write_map(state, tool)
-    except OSError as err:
+    except Exception as err:  # a disk or an encoding error: the motion's result must survive
         log.warning("could not save the map to %s: %s", state.output_dir, err)
         return None
 
@@ -75,8 +75,11 @@ def _write_map(state: AppState, tool: str) -> str | None:
         / f"{tool}_{state.session.status().motion_calls:04d}_step{state.session.navigator.steps:05d}.png"
     )
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(png)
-    tmp.replace(path)
+    try:
+        tmp.write_bytes(png)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)  # a failed write leaves no partial file behind
     return str(path)
 
 

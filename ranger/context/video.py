@@ -52,6 +52,16 @@ class VideoConfig:
     max_gap_s: float = 0.5
     truncation_tolerance: float = 0.9
 
+    def __post_init__(self) -> None:
+        if self.max_frames < 1 or self.max_duration_s <= 0:
+            raise ValueError(
+                f"the caps must be positive, got {self.max_frames} frames, {self.max_duration_s} s"
+            )
+        if self.image_folder_fps <= 0 or self.max_gap_s <= 0 or self.motion_px <= 0:
+            raise ValueError("image_folder_fps, max_gap_s and motion_px must be > 0")
+        if self.analysis_width_px < 16 or not 0 < self.truncation_tolerance <= 1:
+            raise ValueError("analysis_width_px must be >= 16, truncation_tolerance in (0, 1]")
+
 
 def _image_files(folder: Path) -> list[Path]:
     try:

@@ -101,8 +101,11 @@ def save_episodes(path: Path | str, episodes: list[Episode]) -> None:
     p = Path(path)
     doc = {"format": EPISODES_FORMAT, "version": 1, "episodes": [asdict(e) for e in episodes]}
     tmp = p.with_name(f".{p.name}.tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(p)
+    try:
+        tmp.write_text(json.dumps(doc, indent=1))
+        tmp.replace(p)
+    finally:
+        tmp.unlink(missing_ok=True)  # a failed write leaves no partial file behind
 
 
 def load_episodes(path: Path | str) -> list[Episode]:
