@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from types import MappingProxyType
 from typing import Annotated, Any, TypeVar
 
 import anyio
@@ -34,8 +35,12 @@ ConfirmArg = Annotated[
     ),
 ]
 
-READ_ONLY = {"read_only_hint": True, "destructive_hint": False, "open_world_hint": False}
-MOVES = {"read_only_hint": False, "destructive_hint": False, "idempotent_hint": False}
+READ_ONLY = MappingProxyType(
+    {"read_only_hint": True, "destructive_hint": False, "open_world_hint": False}
+)
+MOVES = MappingProxyType(
+    {"read_only_hint": False, "destructive_hint": False, "idempotent_hint": False}
+)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import cv2
 import numpy as np
@@ -33,7 +34,7 @@ DOOR_HEIGHT_M = 2.1
 _HALF_T = WALL_THICKNESS_M / 2
 
 # yaw that turns the local +y (front) into the inward normal of each wall side
-_SIDE_YAW = {"s": 0.0, "e": math.pi / 2, "n": math.pi, "w": -math.pi / 2}
+_SIDE_YAW = MappingProxyType({"s": 0.0, "e": math.pi / 2, "n": math.pi, "w": -math.pi / 2})
 
 
 @dataclass

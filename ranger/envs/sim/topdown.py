@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from types import MappingProxyType
 
 import cv2
 import numpy as np
@@ -11,18 +12,20 @@ from ranger.envs.sim.categories import OBJECTNAV_CATEGORIES, RoomType
 from ranger.envs.sim.navgrid import NavGrid
 from ranger.envs.sim.scene import Scene
 
-_ROOM_COLORS = {
-    RoomType.BEDROOM: (206, 214, 240),
-    RoomType.BATHROOM: (200, 236, 240),
-    RoomType.KITCHEN: (244, 226, 196),
-    RoomType.LIVING_ROOM: (212, 238, 206),
-    RoomType.DINING_ROOM: (240, 214, 214),
-    RoomType.OFFICE: (226, 216, 240),
-    RoomType.HALLWAY: (226, 226, 226),
-}
+_ROOM_COLORS = MappingProxyType(
+    {
+        RoomType.BEDROOM: (206, 214, 240),
+        RoomType.BATHROOM: (200, 236, 240),
+        RoomType.KITCHEN: (244, 226, 196),
+        RoomType.LIVING_ROOM: (212, 238, 206),
+        RoomType.DINING_ROOM: (240, 214, 214),
+        RoomType.OFFICE: (226, 216, 240),
+        RoomType.HALLWAY: (226, 226, 226),
+    }
+)
 _GOAL_COLOR = (200, 40, 40)
 _OTHER_COLOR = (110, 110, 110)
-_SKIP = {"wall", "floor", "ceiling", "picture", "window", "door"}
+_SKIP = frozenset({"wall", "floor", "ceiling", "picture", "window", "door"})
 
 
 def render_topdown(

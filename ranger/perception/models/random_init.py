@@ -14,7 +14,7 @@ from typing import Any
 
 import torch
 
-WORDS = [
+WORDS = (
     "chair",
     "sofa",
     "toilet",
@@ -40,7 +40,7 @@ WORDS = [
     "the",
     "photo",
     "of",
-]
+)
 
 
 class ModelSize(StrEnum):
@@ -80,7 +80,7 @@ def bert_tokenizer() -> Any:
     from transformers import BertTokenizer
 
     special = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]", ".", ","]
-    return BertTokenizer(vocab={w: i for i, w in enumerate(special + WORDS)})
+    return BertTokenizer(vocab={w: i for i, w in enumerate([*special, *WORDS])})
 
 
 def _clip_text(tok: Any, size: ModelSize) -> dict[str, Any]:
