@@ -256,7 +256,7 @@ class Navigator:
         self.segmenter = segmenter
         self.embedder = embedder
         self.floor = floor
-        self.config = config or NavigatorConfig()
+        self._config = config or NavigatorConfig()
         if self.config.floor_scan.enabled and floor is None:
             raise ValueError(
                 "the configuration enables the floor scan but no floor segmenter was given "
@@ -288,6 +288,12 @@ class Navigator:
             else np.zeros((0, embedder.dim))
         )
         self.reset()
+
+    @property
+    def config(self) -> NavigatorConfig:
+        """The configuration the navigator was built with (fixed: the stages took their
+        parts of it at construction)."""
+        return self._config
 
     @classmethod
     def with_perception(
@@ -333,7 +339,8 @@ class Navigator:
         self._blocked_in_row = 0
         #: floor contacts seen in the last few steps (the arrival check goes by them)
         self._feet: list[SeenFoot] = []
-        #: what the robot does at a target (its settings may be changed between calls)
+        #: what the robot does at a target, from the config (rebuilt by reset(); tests may
+        #: swap its contact settings between calls, as they do the planner's config)
         self.arrival = Arrival(
             self.config.contact,
             self.config.settings.verify_looks,

@@ -54,7 +54,9 @@ class GeometryBenchConfig:
     width: int = 640
     height: int = 480
     query: str | None = None
-    backends: Mapping[str, MonocularSlamConfig] = field(default_factory=lambda: DEFAULT_BACKENDS)
+    backends: Mapping[str, MonocularSlamConfig] = field(
+        default_factory=lambda: dict(DEFAULT_BACKENDS)
+    )
 
 
 @dataclass(frozen=True)

@@ -92,7 +92,7 @@ class HttpRobotEnv:
             self.info = RobotInfo.from_json(self._get_json("/v1/info"))
             if config.mode not in self.info.modes:
                 raise ValueError(
-                    f"the robot at {self._url} offers {list(self.info.modes)}, not {config.mode!r}"
+                    f"the robot at {self._url} offers {list(self.info.modes)}, not {str(config.mode)!r}"
                 )
         except Exception:
             self._http.close()
