@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -14,6 +15,7 @@ from ranger.envs.sim.materials import BASE_MATERIALS
 from ranger.envs.sim.scene import Scene, SceneObject, vec3
 from ranger.envs.sim.views import look_at_object
 from ranger.presets import Preset
+from server.settings import ServerSettings
 
 
 def box_room_scene(size: tuple[float, float, float] = (4.0, 3.0, 2.5)) -> Scene:
@@ -79,4 +81,19 @@ def tuned(preset: Preset, section: str, **fields: Any) -> Preset:
     nav = preset.navigator
     return replace(
         preset, navigator=replace(nav, **{section: replace(getattr(nav, section), **fields)})
+    )
+
+
+def robot_model_settings(robot_url: str, tiny_models: dict[str, Path]) -> ServerSettings:
+    """Server settings that drive the robot at robot_url with the paper preset's models,
+    tiny random ones from the tiny_models fixture, offline on the CPU."""
+    return ServerSettings(
+        robot_url=robot_url,
+        preset="paper",
+        detector_model=str(tiny_models["grounding_dino"]),
+        segmenter_model=str(tiny_models["sam"]),
+        embedder_model=str(tiny_models["clip"]),
+        models_offline=True,
+        device="cpu",
+        output_dir=None,
     )

@@ -36,7 +36,7 @@ from ranger.presets import build_robot_navigator, get_preset
 from ranger.session import RobotSession
 from server.app import build_server, build_session
 from server.settings import ServerSettings
-from tests.helpers import bridged_sim
+from tests.helpers import bridged_sim, robot_model_settings
 
 
 class Faults:
@@ -235,16 +235,7 @@ def test_server_settings_drive_a_robot_with_models(bridge: BridgeServer, tiny_mo
         ServerSettings(robot_url=bridge.url, robot_mode="teleport")
     with pytest.raises(ValueError, match="unknown robot_profile 'zippy'; known: habitat, slow"):
         ServerSettings(robot_url=bridge.url, robot_profile="zippy")
-    settings = ServerSettings(
-        robot_url=bridge.url,
-        preset="paper",
-        detector_model=str(tiny_models["grounding_dino"]),
-        segmenter_model=str(tiny_models["sam"]),
-        embedder_model=str(tiny_models["clip"]),
-        models_offline=True,
-        device="cpu",
-        output_dir=None,
-    )
+    settings = robot_model_settings(bridge.url, tiny_models)
     session = build_session(settings)
     assert isinstance(session.navigator.env, HttpRobotEnv)
 

@@ -28,7 +28,7 @@ from ranger.session import RobotSession
 from server.app import build_server, build_session
 from server.settings import ServerSettings
 from tests.fake_rosbridge import FakeRosbridge
-from tests.helpers import bridged_sim
+from tests.helpers import bridged_sim, robot_model_settings
 
 # fast steps so that an episode takes seconds: 0.1 s a move or a turn
 FAST = ActionProfile(forward_m=0.25, turn_deg=30.0, linear_m_s=2.5, angular_rad_s=5.236)
@@ -153,16 +153,7 @@ def test_server_settings_drive_a_robot_over_rosbridge(fake: FakeRosbridge, tiny_
     so the server's rosbridge branch could not be reached."""
     with pytest.raises(ValueError, match=r"http:// or https:// .* or ws:// or wss://"):
         ServerSettings(robot_url="tcp://127.0.0.1:9090")
-    settings = ServerSettings(
-        robot_url=fake.url,
-        preset="paper",
-        detector_model=str(tiny_models["grounding_dino"]),
-        segmenter_model=str(tiny_models["sam"]),
-        embedder_model=str(tiny_models["clip"]),
-        models_offline=True,
-        device="cpu",
-        output_dir=None,
-    )
+    settings = robot_model_settings(fake.url, tiny_models)
     assert fake.url.startswith("ws://")
     session = build_session(settings)
     env = session.navigator.env
