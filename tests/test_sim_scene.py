@@ -33,6 +33,14 @@ def test_room_count_and_types(n: int) -> None:
         assert r.x_max - r.x_min >= 2.0 and r.y_max - r.y_min >= 2.0
 
 
+@pytest.mark.parametrize(("seed", "rooms"), [(0, 3), (166, None), (52, 7)])
+def test_a_span_filled_exactly_still_generates(seed: int, rooms: int | None) -> None:
+    # regression: a door exactly as wide as its wall interval (less margins) made numpy's
+    # uniform draw see hi < lo by a rounding error, and these scenes failed to generate
+    s = generate_scene(SceneConfig(seed=seed, num_rooms=rooms))
+    assert len(s.rooms) == (rooms or len(s.rooms)) and len(s.objects) > 0
+
+
 def test_bad_room_count_is_rejected() -> None:
     with pytest.raises(ValueError, match="num_rooms"):
         SceneConfig(num_rooms=9)

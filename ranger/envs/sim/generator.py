@@ -37,6 +37,14 @@ _HALF_T = WALL_THICKNESS_M / 2
 _SIDE_YAW = MappingProxyType({"s": 0.0, "e": math.pi / 2, "n": math.pi, "w": -math.pi / 2})
 
 
+def _uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
+    """A uniform draw from [lo, hi]. Where what is placed fills its span exactly (a 0.9 m door
+    on a 1.2 m wall interval with its 0.15 m margins: door positions lie on a 5 cm grid), the
+    bounds are equal but for rounding, which can leave hi below lo; numpy refuses that, and
+    13 of 2,100 scene configurations failed to generate (seed 0 with 3 rooms, seed 166)."""
+    return float(rng.uniform(lo, max(lo, hi)))
+
+
 @dataclass
 class _Placed:
     category: str
@@ -100,12 +108,12 @@ class _RoomPlanner:
             if side in ("s", "n"):
                 if i.w < w:
                     continue
-                cx = self.rng.uniform(i.x0 + w / 2, i.x1 - w / 2)
+                cx = _uniform(self.rng, i.x0 + w / 2, i.x1 - w / 2)
                 cy = i.y0 + off if side == "s" else i.y1 - off
             else:
                 if i.h < w:
                     continue
-                cy = self.rng.uniform(i.y0 + w / 2, i.y1 - w / 2)
+                cy = _uniform(self.rng, i.y0 + w / 2, i.y1 - w / 2)
                 cx = i.x1 - off if side == "e" else i.x0 + off
             ew, ed = _rotated_extent(w, d, yaw)
             if self._fits(Rect(cx - ew / 2, cy - ed / 2, cx + ew / 2, cy + ed / 2)):
@@ -494,7 +502,7 @@ def _decorate_walls(
             if not cands:
                 return None
             side, lo, hi = cands[int(rng.integers(len(cands)))]
-            s = rng.uniform(lo + width / 2 + 0.15, hi - width / 2 - 0.15)
+            s = _uniform(rng, lo + width / 2 + 0.15, hi - width / 2 - 0.15)
             if not blocked(side, s - width / 2, s + width / 2, z0, z1):
                 used.append((side, s - width / 2, s + width / 2, z0, z1))
                 return side, s
