@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 from types import MappingProxyType
 
 import cv2
@@ -33,8 +34,46 @@ from ranger.envs.sim.scene import Light, Room, Scene, SceneObject, vec3
 DOOR_HEIGHT_M = 2.1
 _HALF_T = WALL_THICKNESS_M / 2
 
-# yaw that turns the local +y (front) into the inward normal of each wall side
-_SIDE_YAW = MappingProxyType({"s": 0.0, "e": math.pi / 2, "n": math.pi, "w": -math.pi / 2})
+
+class WallSide(StrEnum):
+    """A room's wall by the side of the room it bounds: south (y min), east (x max), north
+    (y max), west (x min)."""
+
+    SOUTH = "s"
+    EAST = "e"
+    NORTH = "n"
+    WEST = "w"
+
+    @property
+    def yaw_rad(self) -> float:
+        """The yaw that turns a piece's local +y (its front) into this wall's inward normal."""
+        return _SIDE_YAW[self]
+
+    @property
+    def opposite(self) -> WallSide:
+        return _OPPOSITE[self]
+
+    @property
+    def runs_along_x(self) -> bool:
+        return self in (WallSide.SOUTH, WallSide.NORTH)
+
+
+_SIDE_YAW = MappingProxyType(
+    {
+        WallSide.SOUTH: 0.0,
+        WallSide.EAST: math.pi / 2,
+        WallSide.NORTH: math.pi,
+        WallSide.WEST: -math.pi / 2,
+    }
+)
+_OPPOSITE = MappingProxyType(
+    {
+        WallSide.SOUTH: WallSide.NORTH,
+        WallSide.NORTH: WallSide.SOUTH,
+        WallSide.EAST: WallSide.WEST,
+        WallSide.WEST: WallSide.EAST,
+    }
+)
 
 
 def _uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
@@ -54,7 +93,7 @@ class _Placed:
     top_m: float
     yaw: float
     center: tuple[float, float]
-    side: str | None
+    side: WallSide | None
     room_id: int
 
 
@@ -78,7 +117,7 @@ class _RoomPlanner:
         return all(not _overlap(r, p.aabb, margin) for p in self.placed if p not in ignore)
 
     def _commit(
-        self, f: Furniture, cx: float, cy: float, yaw: float, side: str | None, z: float = 0.0
+        self, f: Furniture, cx: float, cy: float, yaw: float, side: WallSide | None, z: float = 0.0
     ) -> _Placed:
         w, d = _rotated_extent(f.width_m, f.depth_m, yaw)
         p = _Placed(
@@ -96,25 +135,25 @@ class _RoomPlanner:
         return p
 
     def against_wall(
-        self, f: Furniture, sides: Sequence[str] | None = None, tries: int = 30
+        self, f: Furniture, sides: Sequence[WallSide] | None = None, tries: int = 30
     ) -> _Placed | None:
-        sides = list(sides) if sides else ["s", "e", "n", "w"]
+        sides = list(sides) if sides else list(WallSide)
         i = self.interior
         for _ in range(tries):
             side = sides[int(self.rng.integers(len(sides)))]
-            yaw = _SIDE_YAW[side]
+            yaw = side.yaw_rad
             w, d = f.width_m, f.depth_m
             off = d / 2 + 0.01
-            if side in ("s", "n"):
+            if side.runs_along_x:
                 if i.w < w:
                     continue
                 cx = _uniform(self.rng, i.x0 + w / 2, i.x1 - w / 2)
-                cy = i.y0 + off if side == "s" else i.y1 - off
+                cy = i.y0 + off if side is WallSide.SOUTH else i.y1 - off
             else:
                 if i.h < w:
                     continue
                 cy = _uniform(self.rng, i.y0 + w / 2, i.y1 - w / 2)
-                cx = i.x1 - off if side == "e" else i.x0 + off
+                cx = i.x1 - off if side is WallSide.EAST else i.x0 + off
             ew, ed = _rotated_extent(w, d, yaw)
             if self._fits(Rect(cx - ew / 2, cy - ed / 2, cx + ew / 2, cy + ed / 2)):
                 return self._commit(f, cx, cy, yaw, side)
@@ -278,7 +317,7 @@ def _furnish(planner: _RoomPlanner, room_type: RoomType, has_dining: bool) -> No
             if _chance(rng, 0.8):
                 planner.facing(sofa, b["coffee_table"](rng), gap=0.4, turn=0.0)
             if _chance(rng, 0.85):
-                opposite = {"s": "n", "n": "s", "e": "w", "w": "e"}[sofa.side or "s"]
+                opposite = (sofa.side or WallSide.SOUTH).opposite
                 stand = planner.against_wall(build_cabinet(rng, low=True), sides=[opposite])
                 if stand is not None:
                     planner.on_top(stand, build_tv(rng), back_offset=0.1)
@@ -401,16 +440,16 @@ def _box_part(x0: float, y0: float, z0: float, x1: float, y1: float, z1: float, 
 
 def _wall_parts(
     rect: Rect, doors: list[Door], ceiling: float, mat: str
-) -> tuple[list[Part], list[Part], list[tuple[str, float, float]]]:
+) -> tuple[list[Part], list[Part], list[tuple[WallSide, float, float]]]:
     """Slabs of one room's walls (inside its rect), door trims, and the free wall intervals."""
     walls, trims, free = [], [], []
     t = _HALF_T
     top = ceiling + 0.02
     edges = {
-        "s": ("y", rect.y0, rect.x0, rect.x1),
-        "n": ("y", rect.y1, rect.x0, rect.x1),
-        "w": ("x", rect.x0, rect.y0, rect.y1),
-        "e": ("x", rect.x1, rect.y0, rect.y1),
+        WallSide.SOUTH: ("y", rect.y0, rect.x0, rect.x1),
+        WallSide.NORTH: ("y", rect.y1, rect.x0, rect.x1),
+        WallSide.WEST: ("x", rect.x0, rect.y0, rect.y1),
+        WallSide.EAST: ("x", rect.x1, rect.y0, rect.y1),
     }
     for side, (axis, coord, lo, hi) in edges.items():
         gaps = sorted(
@@ -421,7 +460,7 @@ def _wall_parts(
             and d.t0 >= lo - 1e-6
             and d.t1 <= hi + 1e-6
         )
-        inward = 1.0 if side in ("s", "w") else -1.0
+        inward = 1.0 if side in (WallSide.SOUTH, WallSide.WEST) else -1.0
         a0, a1 = (coord, coord + inward * t) if inward > 0 else (coord + inward * t, coord)
         cursor = lo
         intervals = []
@@ -458,16 +497,16 @@ def _slab(
     return _box_part(a0, s0, z0, a1, s1, z1, mat)
 
 
-def _wall_point(rect: Rect, side: str, s: float, depth: float) -> tuple[float, float, float]:
+def _wall_point(rect: Rect, side: WallSide, s: float, depth: float) -> tuple[float, float, float]:
     """(x, y, yaw) of a point on a wall's inner face at `depth` into the room; yaw faces inward."""
     t = _HALF_T + depth
-    if side == "s":
-        return s, rect.y0 + t, _SIDE_YAW["s"]
-    if side == "n":
-        return s, rect.y1 - t, _SIDE_YAW["n"]
-    if side == "w":
-        return rect.x0 + t, s, _SIDE_YAW["w"]
-    return rect.x1 - t, s, _SIDE_YAW["e"]
+    if side is WallSide.SOUTH:
+        return s, rect.y0 + t, side.yaw_rad
+    if side is WallSide.NORTH:
+        return s, rect.y1 - t, side.yaw_rad
+    if side is WallSide.WEST:
+        return rect.x0 + t, s, side.yaw_rad
+    return rect.x1 - t, s, side.yaw_rad
 
 
 def _decorate_walls(
@@ -475,28 +514,28 @@ def _decorate_walls(
     rng: np.random.Generator,
     room_id: int,
     rect: Rect,
-    free: list[tuple[str, float, float]],
-    exterior: set[str],
+    free: list[tuple[WallSide, float, float]],
+    exterior: set[WallSide],
     placed: list[_Placed],
     room_type: RoomType,
 ) -> None:
     """Pictures, windows, closet / entrance doors and wall shelves on free wall intervals."""
-    used: list[tuple[str, float, float, float, float]] = []  # side, s0, s1, z0, z1
+    used: list[tuple[WallSide, float, float, float, float]] = []  # side, s0, s1, z0, z1
 
-    def blocked(side: str, s0: float, s1: float, z0: float, z1: float) -> bool:
+    def blocked(side: WallSide, s0: float, s1: float, z0: float, z1: float) -> bool:
         for us, u0, u1, uz0, uz1 in used:
             if us == side and s0 < u1 + 0.1 and u0 < s1 + 0.1 and z0 < uz1 and uz0 < z1:
                 return True
         for p in placed:
             if p.side == side and p.top_m > z0:
-                along = (p.aabb.x0, p.aabb.x1) if side in ("s", "n") else (p.aabb.y0, p.aabb.y1)
+                along = (p.aabb.x0, p.aabb.x1) if side.runs_along_x else (p.aabb.y0, p.aabb.y1)
                 if s0 < along[1] and along[0] < s1:
                     return True
         return False
 
     def try_place(
-        width: float, z0: float, z1: float, sides: Sequence[str]
-    ) -> tuple[str, float] | None:
+        width: float, z0: float, z1: float, sides: Sequence[WallSide]
+    ) -> tuple[WallSide, float] | None:
         cands = [f for f in free if f[0] in sides and f[2] - f[1] >= width + 0.3]
         for _ in range(10):
             if not cands:
@@ -509,7 +548,7 @@ def _decorate_walls(
         return None
 
     def wall_box(
-        side: str, s: float, width: float, z0: float, z1: float, depth: float, mat: str
+        side: WallSide, s: float, width: float, z0: float, z1: float, depth: float, mat: str
     ) -> Part:
         x, y, yaw = _wall_point(rect, side, s, depth / 2)
         v, f = box((width, depth, z1 - z0), (0.0, 0.0, (z0 + z1) / 2))
@@ -533,7 +572,7 @@ def _decorate_walls(
         sides = (
             sorted(exterior)
             if room_type in (RoomType.HALLWAY, RoomType.LIVING_ROOM) and exterior
-            else ["s", "e", "n", "w"]
+            else list(WallSide)
         )
         spot = try_place(0.9, 0.0, 2.1, sides)
         if spot:
@@ -547,7 +586,7 @@ def _decorate_walls(
     for _ in range(int(rng.integers(1, 4))):
         w, h = rng.uniform(0.35, 0.9), rng.uniform(0.35, 0.75)
         z0 = rng.uniform(1.2, 1.55)
-        spot = try_place(w, z0, z0 + h, ["s", "e", "n", "w"])
+        spot = try_place(w, z0, z0 + h, list(WallSide))
         if spot:
             side, s = spot
             frame = "black_plastic" if rng.random() < 0.5 else "wood_dark"
@@ -558,7 +597,7 @@ def _decorate_walls(
             asm.add("picture", room_id, parts)
     if room_type != RoomType.BATHROOM and _chance(rng, 0.3):
         f = build_shelf(rng, wall_mounted=True)
-        spot = try_place(f.width_m, 1.45, 1.75, ["s", "e", "n", "w"])
+        spot = try_place(f.width_m, 1.45, 1.75, list(WallSide))
         if spot:
             side, s = spot
             x, y, yaw = _wall_point(rect, side, s, f.depth_m / 2)
@@ -616,10 +655,10 @@ def build_scene(plan: FloorPlan, ceiling_m: float, rng: np.random.Generator, nam
         exterior = {
             s
             for s, on in (
-                ("s", abs(rect.y0 - bounds.y0) < 1e-6),
-                ("n", abs(rect.y1 - bounds.y1) < 1e-6),
-                ("w", abs(rect.x0 - bounds.x0) < 1e-6),
-                ("e", abs(rect.x1 - bounds.x1) < 1e-6),
+                (WallSide.SOUTH, abs(rect.y0 - bounds.y0) < 1e-6),
+                (WallSide.NORTH, abs(rect.y1 - bounds.y1) < 1e-6),
+                (WallSide.WEST, abs(rect.x0 - bounds.x0) < 1e-6),
+                (WallSide.EAST, abs(rect.x1 - bounds.x1) < 1e-6),
             )
             if on
         }
