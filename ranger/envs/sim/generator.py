@@ -26,7 +26,14 @@ from ranger.envs.sim.furniture import shelf as build_shelf
 from ranger.envs.sim.furniture import sink as build_sink
 from ranger.envs.sim.furniture import table as build_table
 from ranger.envs.sim.furniture import tv_monitor as build_tv
-from ranger.envs.sim.layout import WALL_THICKNESS_M, Door, FloorPlan, Rect, generate_floor_plan
+from ranger.envs.sim.layout import (
+    WALL_THICKNESS_M,
+    Door,
+    FloorPlan,
+    Rect,
+    WallAxis,
+    generate_floor_plan,
+)
 from ranger.envs.sim.materials import BASE_MATERIALS, SKIRTING, WALL_PAINTS, Material, Pattern
 from ranger.envs.sim.primitives import MeshBuilder, Part, box, transform_parts
 from ranger.envs.sim.scene import Light, Room, Scene, SceneObject, vec3
@@ -446,16 +453,16 @@ def _wall_parts(
     t = _HALF_T
     top = ceiling + 0.02
     edges = {
-        WallSide.SOUTH: ("y", rect.y0, rect.x0, rect.x1),
-        WallSide.NORTH: ("y", rect.y1, rect.x0, rect.x1),
-        WallSide.WEST: ("x", rect.x0, rect.y0, rect.y1),
-        WallSide.EAST: ("x", rect.x1, rect.y0, rect.y1),
+        WallSide.SOUTH: (WallAxis.Y, rect.y0, rect.x0, rect.x1),
+        WallSide.NORTH: (WallAxis.Y, rect.y1, rect.x0, rect.x1),
+        WallSide.WEST: (WallAxis.X, rect.x0, rect.y0, rect.y1),
+        WallSide.EAST: (WallAxis.X, rect.x1, rect.y0, rect.y1),
     }
     for side, (axis, coord, lo, hi) in edges.items():
         gaps = sorted(
             (d.t0, d.t1)
             for d in doors
-            if d.axis == axis
+            if d.axis is axis
             and abs(d.coord - coord) < 1e-6
             and d.t0 >= lo - 1e-6
             and d.t1 <= hi + 1e-6
@@ -489,10 +496,10 @@ def _wall_parts(
 
 
 def _slab(
-    axis: str, a0: float, a1: float, s0: float, s1: float, z0: float, z1: float, mat: str
+    axis: WallAxis, a0: float, a1: float, s0: float, s1: float, z0: float, z1: float, mat: str
 ) -> Part:
     """A box across [a0, a1] (wall normal direction) and along [s0, s1]."""
-    if axis == "y":
+    if axis is WallAxis.Y:
         return _box_part(s0, a0, z0, s1, a1, z1, mat)
     return _box_part(a0, s0, z0, a1, s1, z1, mat)
 
@@ -644,7 +651,7 @@ def build_scene(plan: FloorPlan, ceiling_m: float, rng: np.random.Generator, nam
         asm.add("wall", rid, walls + trims)
         keepouts = []
         for d in room_doors:
-            if d.axis == "y":
+            if d.axis is WallAxis.Y:
                 keepouts.append(Rect(d.t0 - 0.2, d.coord - 1.0, d.t1 + 0.2, d.coord + 1.0))
             else:
                 keepouts.append(Rect(d.coord - 1.0, d.t0 - 0.2, d.coord + 1.0, d.t1 + 0.2))
@@ -708,12 +715,12 @@ def _reachable_rooms(plan: FloorPlan, scene: Scene, radius_m: float) -> bool:
                 max(i - 1, 0) : i + 1, int((rect.x0 - b.x0) / res) : int((rect.x1 - b.x0) / res) + 1
             ] = 1
     for d in plan.doors:
-        k = int(round((d.coord - b.x0 if d.axis == "x" else d.coord - b.y0) / res))
+        k = int(round((d.coord - b.x0 if d.axis is WallAxis.X else d.coord - b.y0) / res))
         s0, s1 = (
-            int((d.t0 - (b.y0 if d.axis == "x" else b.x0)) / res),
-            int((d.t1 - (b.y0 if d.axis == "x" else b.x0)) / res),
+            int((d.t0 - (b.y0 if d.axis is WallAxis.X else b.x0)) / res),
+            int((d.t1 - (b.y0 if d.axis is WallAxis.X else b.x0)) / res),
         )
-        if d.axis == "x":
+        if d.axis is WallAxis.X:
             occ[s0 + 1 : s1, max(k - 1, 0) : k + 1] = 0
         else:
             occ[max(k - 1, 0) : k + 1, s0 + 1 : s1] = 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -39,17 +40,22 @@ class Rect:
         return Rect(self.x0 + m, self.y0 + m, self.x1 - m, self.y1 - m)
 
 
+class WallAxis(StrEnum):
+    """Which coordinate a straight wall holds constant: X for a wall along y (x = const),
+    Y for a wall along x (y = const)."""
+
+    X = "x"
+    Y = "y"
+
+
 @dataclass(frozen=True)
 class Door:
-    """A door opening between two rooms (or an exterior door when room_b is None).
-
-    The wall is vertical (x = const) when axis == "x", horizontal (y = const) when "y";
-    the opening spans [t0, t1] along the wall.
-    """
+    """A door opening between two rooms (or an exterior door when room_b is None), in the
+    wall at axis = coord (meters); the opening spans [t0, t1] along the wall."""
 
     room_a: int
     room_b: int | None
-    axis: str
+    axis: WallAxis
     coord: float
     t0: float
     t1: float
@@ -94,11 +100,11 @@ def _partition(rect: Rect, n: int, rng: np.random.Generator) -> list[Rect]:
     return _partition(a, n1, rng) + _partition(b, n - n1, rng)
 
 
-def shared_wall(a: Rect, b: Rect, eps: float = 1e-6) -> tuple[str, float, float, float] | None:
+def shared_wall(a: Rect, b: Rect, eps: float = 1e-6) -> tuple[WallAxis, float, float, float] | None:
     """The wall two rooms share: (axis, coord, t_lo, t_hi), or None."""
     for axis, (a_lo, a_hi, b_lo, b_hi), (p0, p1, q0, q1) in (
-        ("x", (a.x0, a.x1, b.x0, b.x1), (a.y0, a.y1, b.y0, b.y1)),
-        ("y", (a.y0, a.y1, b.y0, b.y1), (a.x0, a.x1, b.x0, b.x1)),
+        (WallAxis.X, (a.x0, a.x1, b.x0, b.x1), (a.y0, a.y1, b.y0, b.y1)),
+        (WallAxis.Y, (a.y0, a.y1, b.y0, b.y1), (a.x0, a.x1, b.x0, b.x1)),
     ):
         for c, d in ((a_hi, b_lo), (b_hi, a_lo)):
             if abs(c - d) < eps:
@@ -163,7 +169,7 @@ def _find(parent: list[int], k: int) -> int:
 
 
 def _place_door(
-    rng: np.random.Generator, a: int, b: int, wall: tuple[str, float, float, float]
+    rng: np.random.Generator, a: int, b: int, wall: tuple[WallAxis, float, float, float]
 ) -> Door:
     axis, c, lo, hi = wall
     margin = 0.15 + DOOR_WIDTH_M / 2
