@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from ranger.fileio import write_atomic
+
 if TYPE_CHECKING:
     import numpy as np
 
@@ -104,17 +106,13 @@ def _write_png(path: Path, rgb: np.ndarray) -> None:
     except RuntimeError:
         raise _fail(f"could not encode {path}") from None
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(png)
-    tmp.replace(path)
+    write_atomic(path, png)
 
 
 def _write_json(path: Path, doc: object) -> None:
     """Write JSON through a temporary file, so no half-written report is left behind."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(path)
+    write_atomic(path, json.dumps(doc, indent=1))
     typer.echo(f"wrote {path}")
 
 
@@ -315,6 +313,7 @@ def demo(
     rerun: RerunOpt = "off",
 ) -> None:
     """Build an apartment, show what the robot sees, then let it find something."""
+    from ranger.envs.base import Action
     from ranger.envs.sim.categories import OBJECTNAV_CATEGORIES
     from ranger.envs.sim.env import SimEnv
     from ranger.envs.sim.episodes import SceneRef, generate_episodes
@@ -362,7 +361,6 @@ def demo(
         env.reset()
         typer.echo(f"\nfind {query!r} from a random start")
     nav = build_sim_navigator(nav_preset, env, MiniLMTextEncoder(), seed=seed)
-    from ranger.envs.base import Action
 
     def show(ev: StepEvent) -> None:
         if ev.step % 20 == 0 or ev.action is Action.STOP:

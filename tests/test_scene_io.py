@@ -133,3 +133,18 @@ def test_unreadable_files(tmp_path: Path) -> None:
     with pytest.raises(SceneFormatError, match="no triangles"):
         load_scene(p)
     shutil.rmtree(p.parent)
+
+
+def test_write_atomic_leaves_nothing_half_written(tmp_path: Path) -> None:
+    from ranger.fileio import write_atomic
+
+    target = tmp_path / "report.json"
+    write_atomic(target, "old")
+    write_atomic(target, b"new")
+    assert target.read_bytes() == b"new"
+    # text that cannot be encoded fails after the temporary file was opened: the old file
+    # stays, and no temporary file is left
+    with pytest.raises(UnicodeEncodeError):
+        write_atomic(target, "newer \ud800")
+    assert target.read_bytes() == b"new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json"]

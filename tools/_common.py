@@ -19,6 +19,7 @@ from mcp.server.mcpserver.exceptions import ToolError
 from mcp_types import CallToolResult, TextContent
 from pydantic import BaseModel, Field
 
+from ranger.fileio import write_atomic
 from ranger.navigator import NavResult, PlanPreview, StepEvent
 from ranger.session import ConfirmationRequest, ObjectReport, RobotSession, SessionError
 
@@ -79,12 +80,7 @@ def _write_map(state: AppState, tool: str) -> str | None:
         state.output_dir
         / f"{tool}_{state.session.status().motion_calls:04d}_step{state.session.navigator.steps:05d}.png"
     )
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        tmp.write_bytes(png)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)  # a failed write leaves no partial file behind
+    write_atomic(path, png)
     return str(path)
 
 

@@ -117,11 +117,12 @@ class TextEmbeddingCache:
         """(N, dim) float32 rows for texts; compute(missing) embeds those not cached."""
         if not texts:
             return np.zeros((0, self.dim), dtype=np.float32)
-        found = {t: self._vecs[t] for t in dict.fromkeys(texts) if t in self._vecs}
-        todo = [t for t in dict.fromkeys(texts) if t not in found]
+        unique = list(dict.fromkeys(texts))
+        found = {t: self._vecs[t] for t in unique if t in self._vecs}
+        todo = [t for t in unique if t not in found]
         if todo:
             found.update(zip(todo, compute(todo), strict=True))
-        for t in dict.fromkeys(texts):
+        for t in unique:
             self._vecs[t] = found[t]
             self._vecs.move_to_end(t)
         while len(self._vecs) > self.max_texts:

@@ -11,6 +11,7 @@ import numpy as np
 
 from ranger.envs.sim.categories import OBJECTNAV_CATEGORIES
 from ranger.envs.sim.env import SimWorld
+from ranger.fileio import write_atomic
 
 EPISODES_FORMAT = "ranger-objectnav-episodes"
 
@@ -100,12 +101,7 @@ def generate_episodes(
 def save_episodes(path: Path | str, episodes: list[Episode]) -> None:
     p = Path(path)
     doc = {"format": EPISODES_FORMAT, "version": 1, "episodes": [asdict(e) for e in episodes]}
-    tmp = p.with_name(f".{p.name}.tmp")
-    try:
-        tmp.write_text(json.dumps(doc, indent=1))
-        tmp.replace(p)
-    finally:
-        tmp.unlink(missing_ok=True)  # a failed write leaves no partial file behind
+    write_atomic(p, json.dumps(doc, indent=1))
 
 
 def load_episodes(path: Path | str) -> list[Episode]:
