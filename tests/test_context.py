@@ -474,6 +474,31 @@ def test_the_robots_sighting_places_a_videos_object() -> None:
     assert o.points[:, 0].max() < 2.25
 
 
+def test_a_videos_copy_keeps_the_robots_ground_contact_stand_in() -> None:
+    """Regression: the robot saw a plant before the video attached, placed by a ground-
+    contact stand-in (no depth yet) where it stood; the video's copy of it, 0.6 m off (the
+    tour's drift), fused and its depth points replaced the stand-in, which put the plant
+    on the robot's side of a wall, and the robot stopped there. The robot's own sighting
+    keeps its points; the copy adds its feature and counts."""
+    from ranger.mapping.object_map import ObjectObservation
+
+    feature = np.eye(4, dtype=np.float32)[2]
+    live = ObjectMap()
+    seen = ObjectObservation("plant", 0.6, _box_points(2.0, 0.0), feature, contact_range_m=3.0)
+    (oid,) = live.update([seen], step=4)
+    copy = MappedObject(0, _box_points(2.3, 0.0), feature, 0.9, Counter(plant=5), 5)
+    assert live.absorb([copy], np.eye(4), step=12) == [oid]
+    o = live.get(oid)
+    assert o is not None and not o.unverified and o.n_detections == 6
+    assert o.contact_range_m == 3.0 and o.points[:, 0].max() < 2.25
+    # the robot's depth, when it comes, still replaces its stand-in
+    assert live.update([ObjectObservation("plant", 0.7, _box_points(2.1, 0.0), feature)], 20) == [
+        oid
+    ]
+    o = live.get(oid)
+    assert o is not None and o.contact_range_m is None and o.points[:, 0].min() > 1.85
+
+
 def test_placements_on_one_keyframe_do_not_attach_alone() -> None:
     """Regression: two of a video's keyframes placed on the robot's first (and only)
     keyframe agreed with each other and attached the video 0.75 m off, with perfect

@@ -279,9 +279,9 @@ class ObjectMap:
         object here by the same association rule as detections, else added. The copies are
         unverified and their in-view counters start at zero, so only what the robot sees
         decides whether they are confirmed; the sources are left unchanged. A copy that fuses
-        with an object the robot placed by depth adds its feature and counts, not its points;
-        an unverified object's points give way to the first live detection of it. Returns
-        the ids."""
+        with an object the robot has seen (placed by depth or by a ground-contact stand-in)
+        adds its feature and counts, not its points; an unverified object's points give way
+        to the first live detection of it. Returns the ids."""
         ids = []
         for src in objects:
             pts = src.points @ T_dst_src[:3, :3].T + T_dst_src[:3, 3]
@@ -294,9 +294,13 @@ class ObjectMap:
                 self._objects[oid].unverified = True
                 ids.append(oid)
                 continue
-            # an object the robot placed by depth keeps its own points (see update)
-            live = not best.unverified and best.contact_range_m is None
-            points = (best.points, None) if live else self._fused_points(best, obs)
+            # an object the robot has seen keeps its own points (see update), a ground-contact
+            # stand-in too: its error is a tenth of its range, the video's is its drift
+            points = (
+                (best.points, best.contact_range_m)
+                if not best.unverified
+                else self._fused_points(best, obs)
+            )
             self._fuse(best, obs, src.label_counts, src.n_detections, points)
             ids.append(best.id)
         return ids
