@@ -35,7 +35,7 @@ from ranger.geometry.rgb.features import (
     hamming_distances,
     match_guided,
 )
-from ranger.geometry.rgb.planar import MotionModel, PlanarPose, wrap
+from ranger.geometry.rgb.planar import MotionModel, PlanarPose, constant_velocity, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseSolverConfig, fit_planar_pose
 from ranger.geometry.rgb.pose_graph import PoseGraph, PoseGraphConfig
 from ranger.geometry.rgb.scale import FloorScale, FloorScaleConfig, fit_floor_height
@@ -641,6 +641,22 @@ def test_a_lost_video_frame_takes_its_turn_from_the_pictures(apartment: SimWorld
     assert slam.stats.direct_turns == len(turns) and err < 1.0
     coasting, err_coast = run(MonocularSlamConfig(direct=DirectYawConfig(enabled=False)))
     assert coasting.stats.direct_turns == 0 and err_coast > 5.0
+
+
+def test_a_video_frame_is_predicted_along_its_heading() -> None:
+    """Regression: a video frame (no command) was predicted at the last frame's full
+    velocity, sideways part included. On the tours' straight walks the fits showed 3-4 cm
+    of sideways motion per 18 cm frame where the camera moved straight ahead (its heading
+    error, traded for an offset), and carried on it bent the next prediction the same way:
+    about 1 degree of heading a frame. The prediction keeps the forward motion and the turn
+    rate, not the sideways motion."""
+    prev = PlanarPose(1.0, 2.0, 0.5, -0.1)
+    velocity = (0.18, 0.04, math.radians(3.0))
+    pred = constant_velocity(prev, velocity, MonocularSlamConfig().video_sideways_carry)
+    forward, left, dyaw = prev.delta_to(pred)
+    assert forward == pytest.approx(0.18) and dyaw == pytest.approx(math.radians(3.0))
+    assert left == pytest.approx(0.0, abs=1e-12) and pred.pitch_rad == prev.pitch_rad
+    assert prev.delta_to(constant_velocity(prev, velocity, 1.0))[1] == pytest.approx(0.04)
 
 
 def test_heading_errors_are_taken_about_the_mean_offset() -> None:

@@ -89,6 +89,11 @@ class MonocularSlamConfig:
             within this radius (tracking pixels).
         video_turn_sigma_rad: the yaw prior of a video frame whose turn in place was
             measured from the pictures (direct, searched over video_sigma's yaw).
+        video_sideways_carry: the part of the last frame's sideways motion that a video
+            frame's prediction carries on (planar.constant_velocity): 0 predicts a walk
+            along the heading. Carrying all of it, walks drifted 1 deg a frame in heading
+            (tours of scenes 0-4: 3-4 cm sideways per 18 cm frame, where the camera moved
+            straight ahead).
     """
 
     tracking_width_px: int = 320
@@ -128,6 +133,7 @@ class MonocularSlamConfig:
     video_sigma: tuple[float, float, float] = (0.12, 0.06, math.radians(8.0))
     video_radius_px: float = 50.0
     video_turn_sigma_rad: float = math.radians(2.0)
+    video_sideways_carry: float = 0.0
     features: FeatureConfig = field(default_factory=FeatureConfig)
     solver: PoseSolverConfig = field(default_factory=PoseSolverConfig)
     sweep: PlaneSweepConfig = field(default_factory=PlaneSweepConfig)

@@ -56,6 +56,18 @@ class PlanarPose:
         return np.array([self.x_m, self.y_m, self.yaw_rad])
 
 
+def constant_velocity(
+    prev: PlanarPose, velocity: tuple[float, float, float], sideways_carry: float
+) -> PlanarPose:
+    """prev moved on by the last frame's motion (forward m, left m, yaw rad), with only
+    sideways_carry of its sideways part. A camera on a robot or on a walking person moves
+    along its heading; the sideways motion that a frame's fit shows is mostly its heading
+    error traded for an offset (correlated at -0.9 on walks of the tour videos), and carried
+    on it bends the next prediction the same way."""
+    forward_m, left_m, dyaw_rad = velocity
+    return prev.moved(forward_m, left_m * sideways_carry, dyaw_rad)
+
+
 @dataclass(frozen=True)
 class MotionModel:
     """What a commanded action does, and how far off it may be (one standard deviation).

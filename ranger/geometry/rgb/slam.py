@@ -32,7 +32,7 @@ from ranger.geometry.rgb.dense import DenseDepth
 from ranger.geometry.rgb.direct import turn_yaw
 from ranger.geometry.rgb.features import Features, OrbExtractor, match_global, match_guided
 from ranger.geometry.rgb.keyframes import Keyframe, KeyframeDepth, View, global_descriptor
-from ranger.geometry.rgb.planar import PlanarPose, wrap
+from ranger.geometry.rgb.planar import PlanarPose, constant_velocity, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseFit, fit_planar_pose
 from ranger.geometry.rgb.pose_graph import PoseGraph
 from ranger.geometry.rgb.scale import FloorScale
@@ -183,7 +183,8 @@ class MonocularSlam:
         if video:
             # no command (a video): constant velocity, with a prior loose enough for the
             # starts and stops of a walk
-            pred, sigma = prev.moved(*self._velocity), np.asarray(cfg.video_sigma)
+            pred = constant_velocity(prev, self._velocity, cfg.video_sideways_carry)
+            sigma = np.asarray(cfg.video_sigma)
         else:
             pred, sigma = cfg.motion.predict(prev, None if first else action)
         tracking_ok = True
