@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -35,6 +36,7 @@ from ranger.geometry.rgb.features import (
     hamming_distances,
     match_guided,
 )
+from ranger.geometry.rgb.manhattan import ManhattanConfig, manhattan_reading
 from ranger.geometry.rgb.planar import MotionModel, PlanarPose, constant_velocity, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseSolverConfig, fit_planar_pose
 from ranger.geometry.rgb.pose_graph import PoseGraph, PoseGraphConfig
@@ -684,3 +686,42 @@ def test_the_tour_video_bench_scores_the_slam_against_the_recorded_poses(tmp_pat
     # the poses compared are the frames' own: tracking this short tour is close
     assert r["ate_rigid_rmse_m"] < 0.5 and r["heading_rmse_deg"] < 5.0
     assert "mean" in format_video_geometry_table(report)
+
+
+def test_a_lost_turn_takes_its_heading_from_the_buildings_lines(apartment: SimWorld) -> None:
+    """The heading drifted by what each lost or badly tracked frame added (one robot run
+    19 degrees off by step 300; the tours 5-11 degrees rms). The building's square lines
+    (rgb.manhattan) give the heading outright: with tracking refused on every frame and no
+    turns measured from the pictures, three turns of 36 degrees commanded as 30 come out
+    right with them, and 18 degrees off without."""
+    start = next(
+        p
+        for p in _starts(apartment, 8)
+        if manhattan_reading(
+            _gray(apartment.renderer.render(p.T_world_cam(H)).rgb, (320, 240)),
+            apartment.renderer.intrinsics.scaled(320, 240).K,
+            0.0,
+            ManhattanConfig(),
+        )
+        is not None
+    )
+    never_tracked = replace(
+        MonocularSlamConfig(), min_inliers=100_000, direct=DirectYawConfig(enabled=False)
+    )
+
+    def run(cfg: MonocularSlamConfig) -> tuple[MonocularSlam, float]:
+        slam = MonocularSlam(apartment.renderer.intrinsics, H, cfg)
+        p = start
+        geo = slam.track(_frame(apartment.renderer.render(p.T_world_cam(H)).rgb, 0), None)
+        for i in range(3):
+            p = p.moved(0.0, 0.0, math.radians(36.0))
+            geo = slam.track(
+                _frame(apartment.renderer.render(p.T_world_cam(H)).rgb, i + 1), Action.TURN_LEFT
+            )
+        yaw = Pose2D.from_T_world_cam(geo.T_world_cam).yaw_rad
+        return slam, math.degrees(abs(wrap(yaw - (p.yaw_rad - start.yaw_rad))))
+
+    slam, err = run(never_tracked)
+    assert slam.stats.lost_frames == 3 and slam.stats.manhattan_frames >= 2 and err < 1.0
+    slam, err = run(replace(never_tracked, manhattan=None))
+    assert slam.stats.manhattan_frames == 0 and err > 15.0

@@ -11,6 +11,7 @@ from ranger.geometry.base import CONFIDENCE_THRESHOLD
 from ranger.geometry.rgb.depth import PlaneSweepConfig
 from ranger.geometry.rgb.direct import DirectYawConfig
 from ranger.geometry.rgb.features import FeatureConfig
+from ranger.geometry.rgb.manhattan import ManhattanConfig
 from ranger.geometry.rgb.planar import MotionModel
 from ranger.geometry.rgb.pose import PoseSolverConfig
 from ranger.geometry.rgb.pose_graph import PoseGraphConfig
@@ -94,6 +95,10 @@ class MonocularSlamConfig:
             along the heading. Carrying all of it, walks drifted 1 deg a frame in heading
             (tours of scenes 0-4: 3-4 cm sideways per 18 cm frame, where the camera moved
             straight ahead).
+        manhattan: the heading from the building's square lines (rgb.manhattan), a tight
+            yaw prior within its gate of the prediction, on every frame (robot's and
+            video's); None for a place that is not built square. Off with
+            visual_correction.
     """
 
     tracking_width_px: int = 320
@@ -141,3 +146,4 @@ class MonocularSlamConfig:
     graph: PoseGraphConfig = field(default_factory=PoseGraphConfig)
     motion: MotionModel = field(default_factory=MotionModel)
     direct: DirectYawConfig = field(default_factory=DirectYawConfig)
+    manhattan: ManhattanConfig | None = field(default_factory=ManhattanConfig)

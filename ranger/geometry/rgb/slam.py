@@ -32,6 +32,12 @@ from ranger.geometry.rgb.dense import DenseDepth
 from ranger.geometry.rgb.direct import turn_yaw
 from ranger.geometry.rgb.features import Features, OrbExtractor, match_global, match_guided
 from ranger.geometry.rgb.keyframes import Keyframe, KeyframeDepth, View, global_descriptor
+from ranger.geometry.rgb.manhattan import (
+    ManhattanConfig,
+    building_orientation,
+    gated_yaw,
+    manhattan_reading,
+)
 from ranger.geometry.rgb.planar import PlanarPose, constant_velocity, wrap
 from ranger.geometry.rgb.pose import MatchSet, PoseFit, fit_planar_pose
 from ranger.geometry.rgb.pose_graph import PoseGraph
@@ -43,8 +49,9 @@ __all__ = ["MonocularSlam", "MonocularSlamConfig", "SlamStats"]
 @dataclass(frozen=True)
 class SlamStats:
     """Counters since reset: frames, keyframes made, frames with tracking lost,
-    relocalisations, loop closures, frames with depth, current metric scale factor, and the
-    turns measured by aligning the pictures (direct.py)."""
+    relocalisations, loop closures, frames with depth, current metric scale factor, the
+    turns measured by aligning the pictures (direct.py), and the frames whose heading the
+    building's square lines gave (manhattan.py)."""
 
     frames: int
     keyframes: int
@@ -54,6 +61,7 @@ class SlamStats:
     depth_frames: int
     scale: float
     direct_turns: int = 0
+    manhattan_frames: int = 0
 
 
 def _unchanged(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
@@ -144,6 +152,8 @@ class MonocularSlam:
         self._steps_since_kf = 0
         self._last_match_frac = 1.0
         self._last_gray: np.ndarray | None = None
+        self._alpha: float | None = None  # the building's orientation (map frame, mod 90 deg)
+        self._manhattan_frames = 0
 
     @property
     def pose(self) -> PlanarPose:
@@ -160,6 +170,7 @@ class MonocularSlam:
             self._depth_frames,
             self._scale.scale,
             self._direct_turns,
+            self._manhattan_frames,
         )
 
     # -- per frame ------------------------------------------------------------------------
@@ -199,6 +210,8 @@ class MonocularSlam:
             and _unchanged(self._last_gray, g_depth, cfg.static_tolerance)
         )
         if first or not cfg.visual_correction:
+            if first and cfg.visual_correction and cfg.manhattan is not None:
+                self._manhattan_prior(g_track, pred, sigma, cfg.manhattan)
             pose = pred
         elif static:
             # the picture did not change: the move was blocked (facing a bare wall this is
@@ -213,6 +226,9 @@ class MonocularSlam:
                 if turned is not None:
                     pred = PlanarPose(pred.x_m, pred.y_m, turned.yaw_rad, pred.pitch_rad)
                     sigma = np.r_[sigma[:2], cfg.video_turn_sigma_rad]
+            if cfg.manhattan is not None:
+                # last: an absolute heading overrides the relative ones
+                pred, sigma = self._manhattan_prior(g_track, pred, sigma, cfg.manhattan)
             fit = self._track_active(feats, pred, sigma, prev, action, video)
             relocalised = False
             if fit is None:
@@ -304,6 +320,26 @@ class MonocularSlam:
         return GeometryEstimate(
             frame.index, T_world_cam, new_kf, point_map, 0.0, tracking_ok, moved
         )
+
+    def _manhattan_prior(
+        self, gray: np.ndarray, pred: PlanarPose, sigma: np.ndarray, mc: ManhattanConfig
+    ) -> tuple[PlanarPose, np.ndarray]:
+        """pred with the heading that the view's square lines give, and a yaw sigma of
+        mc.sigma_rad, when they give one within mc.gate_rad of pred's (else pred and sigma
+        unchanged). The first reading fixes the building's orientation in the map frame."""
+        reading = manhattan_reading(gray, self._K_track, pred.pitch_rad, mc)
+        if reading is None:
+            return pred, sigma
+        if self._alpha is None:
+            self._alpha = building_orientation(reading, pred.yaw_rad)
+            return pred, sigma
+        yaw = gated_yaw(self._alpha, reading, pred.yaw_rad, mc)
+        if yaw is None:
+            return pred, sigma
+        self._manhattan_frames += 1
+        out = np.array(sigma, dtype=float)
+        out[2] = min(out[2], mc.sigma_rad)
+        return PlanarPose(pred.x_m, pred.y_m, yaw, pred.pitch_rad), out
 
     def _only_shifted(
         self, action: Action | None, gray: np.ndarray, tolerance: float, ratio: float = 0.0
