@@ -78,6 +78,7 @@ class GeometryRecord:
     loop_closures: int
     keyframes: int
     step_ms_median: float
+    manhattan_frames: int = 0  # frames whose heading the square lines gave
 
 
 class _Shadow:
@@ -192,6 +193,7 @@ def run_geometry_bench(
                         st.loop_closures,
                         st.keyframes,
                         float(np.median(shadow.ms[name])),
+                        st.manhattan_frames,
                     )
                 )
             done += 1
@@ -212,6 +214,7 @@ def run_geometry_bench(
             "lost_frames": int(sum(r.lost_frames for r in rs)),
             "relocalisations": int(sum(r.relocalisations for r in rs)),
             "loop_closures": int(sum(r.loop_closures for r in rs)),
+            "manhattan_frames": int(sum(r.manhattan_frames for r in rs)),
             "step_ms_median": float(np.median([r.step_ms_median for r in rs])),
         }
     return {
@@ -230,12 +233,12 @@ def run_geometry_bench(
 def format_geometry_table(report: dict[str, object]) -> str:
     summary = report["summary"]
     assert isinstance(summary, dict)
-    head = f"{'backend':<16} {'eps':>4} {'frames':>6} {'ATE m':>7} {'ATE med':>7} {'scale err':>9} {'rigid m':>8} {'depth rel':>9} {'cover':>6} {'lost':>5} {'reloc':>5} {'loops':>5} {'ms p50':>7}"
+    head = f"{'backend':<16} {'eps':>4} {'frames':>6} {'ATE m':>7} {'ATE med':>7} {'scale err':>9} {'rigid m':>8} {'depth rel':>9} {'cover':>6} {'lost':>5} {'reloc':>5} {'loops':>5} {'square':>6} {'ms p50':>7}"
     lines = [head, "-" * len(head)]
     for name, s in summary.items():
         lines.append(
             f"{name:<16} {s['episodes']:>4} {s['frames']:>6} {s['ate_rmse_m_mean']:>7.3f} {s['ate_rmse_m_median']:>7.3f} "
             f"{s['scale_error_mean']:>9.3f} {s['ate_rigid_rmse_m_mean']:>8.3f} {s['depth_absrel_median']:>9.3f} "
-            f"{s['depth_coverage_mean']:>6.3f} {s['lost_frames']:>5} {s['relocalisations']:>5} {s['loop_closures']:>5} {s['step_ms_median']:>7.1f}"
+            f"{s['depth_coverage_mean']:>6.3f} {s['lost_frames']:>5} {s['relocalisations']:>5} {s['loop_closures']:>5} {s['manhattan_frames']:>6} {s['step_ms_median']:>7.1f}"
         )
     return "\n".join(lines)

@@ -64,6 +64,7 @@ class VideoGeometryRecord:
     loop_closures: int
     keyframes: int
     step_ms_median: float
+    manhattan_frames: int = 0  # frames whose heading the square lines gave
 
 
 def heading_errors_rad(est_yaw: np.ndarray, ref_yaw: np.ndarray) -> np.ndarray:
@@ -121,6 +122,7 @@ def run_video_geometry_bench(
                 st.loop_closures,
                 st.keyframes,
                 float(np.median(ms)),
+                st.manhattan_frames,
             )
         )
         if progress is not None:
@@ -136,6 +138,7 @@ def run_video_geometry_bench(
         "heading_max_deg_max": float(max(r.heading_max_deg for r in records)),
         "lost_frames": int(sum(r.lost_frames for r in records)),
         "loop_closures": int(sum(r.loop_closures for r in records)),
+        "manhattan_frames": int(sum(r.manhattan_frames for r in records)),
         "step_ms_median": float(np.median([r.step_ms_median for r in records])),
     }
     return {
@@ -151,13 +154,13 @@ def run_video_geometry_bench(
 def format_video_geometry_table(report: dict[str, object]) -> str:
     records = report["records"]
     assert isinstance(records, list)
-    head = f"{'video':<30} {'used':>5} {'path m':>6} {'ATE m':>6} {'rigid m':>7} {'scale':>6} {'head rms':>8} {'head max':>8} {'lost':>5} {'loops':>5} {'ms p50':>6}"
+    head = f"{'video':<30} {'used':>5} {'path m':>6} {'ATE m':>6} {'rigid m':>7} {'scale':>6} {'head rms':>8} {'head max':>8} {'lost':>5} {'loops':>5} {'square':>6} {'ms p50':>6}"
     lines = [head, "-" * len(head)]
     for r in records:
         lines.append(
             f"{r['video'][:30]:<30} {r['frames_used']:>5} {r['path_length_m']:>6.1f} {r['ate_rmse_m']:>6.2f} "
             f"{r['ate_rigid_rmse_m']:>7.2f} {r['scale_error']:>6.3f} {r['heading_rmse_deg']:>8.1f} "
-            f"{r['heading_max_deg']:>8.1f} {r['lost_frames']:>5} {r['loop_closures']:>5} {r['step_ms_median']:>6.1f}"
+            f"{r['heading_max_deg']:>8.1f} {r['lost_frames']:>5} {r['loop_closures']:>5} {r['manhattan_frames']:>6} {r['step_ms_median']:>6.1f}"
         )
     s = report["summary"]
     assert isinstance(s, dict)
@@ -165,6 +168,6 @@ def format_video_geometry_table(report: dict[str, object]) -> str:
     lines.append(
         f"{'mean':<30} {s['frames_used']:>5} {s['path_length_m_mean']:>6.1f} {s['ate_rmse_m_mean']:>6.2f} "
         f"{s['ate_rigid_rmse_m_mean']:>7.2f} {s['scale_error_mean']:>6.3f} {s['heading_rmse_deg_mean']:>8.1f} "
-        f"{s['heading_max_deg_max']:>8.1f} {s['lost_frames']:>5} {s['loop_closures']:>5} {s['step_ms_median']:>6.1f}"
+        f"{s['heading_max_deg_max']:>8.1f} {s['lost_frames']:>5} {s['loop_closures']:>5} {s['manhattan_frames']:>6} {s['step_ms_median']:>6.1f}"
     )
     return "\n".join(lines)
