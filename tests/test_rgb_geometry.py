@@ -685,8 +685,8 @@ def test_the_tour_video_bench_scores_the_slam_against_the_recorded_poses(tmp_pat
     assert r["path_length_m"] > 1.0
     # the poses compared are the frames' own: tracking this short tour is close
     assert r["ate_rigid_rmse_m"] < 0.5 and r["heading_rmse_deg"] < 5.0
-    # the simulator's homes are square: most frames take their heading from the lines
-    assert r["manhattan_frames"] > r["frames_used"] / 2
+    # configured as a preview's SLAM: a video's frames take no heading from the lines
+    assert r["manhattan_frames"] == 0
     assert "mean" in format_video_geometry_table(report)
 
 
@@ -727,3 +727,16 @@ def test_a_lost_turn_takes_its_heading_from_the_buildings_lines(apartment: SimWo
     assert slam.stats.lost_frames == 3 and slam.stats.manhattan_frames >= 2 and err < 1.0
     slam, err = run(replace(never_tracked, manhattan=None))
     assert slam.stats.manhattan_frames == 0 and err > 15.0
+
+
+def test_a_videos_slam_takes_the_video_manhattan_setting(apartment: SimWorld) -> None:
+    """Regression: with the square lines' heading on a video's frames too, the contextual
+    episodes with the video did worse (30 episodes: SR 0.567, SPL 0.279 with it, 0.700 /
+    0.381 without); a video's SLAM (for_video, and the tour bench) takes video_manhattan,
+    off by default."""
+    intr = apartment.renderer.intrinsics
+    robot = MonocularSlam(intr, H)
+    assert robot.config.manhattan is not None
+    assert robot.for_video(intr, H, 0.0).config.manhattan is None
+    on = replace(MonocularSlamConfig(), video_manhattan=ManhattanConfig())
+    assert MonocularSlam(intr, H, on).for_video(intr, H, 0.0).config.manhattan == ManhattanConfig()

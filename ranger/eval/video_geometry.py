@@ -27,6 +27,7 @@ from ranger.envs.sim.generator import generate_scene
 from ranger.envs.sim.video import TourConfig
 from ranger.eval.context import BENCH_TOUR, scene_tour_video
 from ranger.eval.trajectory import trajectory_error
+from ranger.geometry.rgb.config import video_config
 from ranger.geometry.rgb.slam import MonocularSlam, MonocularSlamConfig
 from ranger.planning.fmm import Pose2D, wrap_angle
 
@@ -90,7 +91,8 @@ def run_video_geometry_bench(
         path, poses = scene_tour_video(world, replace(cfg.tour, seed=scene_seed), cfg.video_dir)
         intr = world.renderer.intrinsics
         h = world.config.agent.camera_height_m
-        slam = MonocularSlam(intr, h, cfg.slam, math.radians(cfg.tour.pitch_deg))
+        # configured as a preview's SLAM is (MonocularSlam.for_video)
+        slam = MonocularSlam(intr, h, video_config(cfg.slam), math.radians(cfg.tour.pitch_deg))
         stream = open_video(path)
         est, ref, ms = [], [], []
         for frame in stream:

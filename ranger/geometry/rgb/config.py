@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -96,9 +96,12 @@ class MonocularSlamConfig:
             (tours of scenes 0-4: 3-4 cm sideways per 18 cm frame, where the camera moved
             straight ahead).
         manhattan: the heading from the building's square lines (rgb.manhattan), a tight
-            yaw prior within its gate of the prediction, on every frame (robot's and
-            video's); None for a place that is not built square. Off with
-            visual_correction.
+            yaw prior within its gate of the prediction, on a robot's frames; None for a
+            place that is not built square. Off with visual_correction.
+        video_manhattan: the same for a video's frames (video_config). Off: on the tours
+            it lowered the heading error (5.0 -> 2.7 deg rms on scenes 0-4, 6.9 -> 2.5 on
+            5-9) but not the position error, and the contextual episodes did worse with
+            it (see docs/measurements.md, session 34).
     """
 
     tracking_width_px: int = 320
@@ -147,3 +150,10 @@ class MonocularSlamConfig:
     motion: MotionModel = field(default_factory=MotionModel)
     direct: DirectYawConfig = field(default_factory=DirectYawConfig)
     manhattan: ManhattanConfig | None = field(default_factory=ManhattanConfig)
+    video_manhattan: ManhattanConfig | None = None
+
+
+def video_config(config: MonocularSlamConfig) -> MonocularSlamConfig:
+    """The configuration of a SLAM that maps a video (frames without a command): config
+    with video_manhattan for manhattan."""
+    return replace(config, manhattan=config.video_manhattan)

@@ -27,7 +27,12 @@ import numpy as np
 from ranger.camera import CameraIntrinsics
 from ranger.envs.base import Action, Frame
 from ranger.geometry.base import CONFIDENCE_THRESHOLD, GeometryEstimate, PointMap
-from ranger.geometry.rgb.config import MIN_QUALITY, MonocularSlamConfig, confidence
+from ranger.geometry.rgb.config import (
+    MIN_QUALITY,
+    MonocularSlamConfig,
+    confidence,
+    video_config,
+)
 from ranger.geometry.rgb.dense import DenseDepth
 from ranger.geometry.rgb.direct import turn_yaw
 from ranger.geometry.rgb.features import Features, OrbExtractor, match_global, match_guided
@@ -128,7 +133,7 @@ class MonocularSlam:
     ) -> MonocularSlam:
         """A fresh SLAM of the same configuration for another camera (a video's), level at
         pitch_rad and moving on the floor at camera_height_m."""
-        return MonocularSlam(intrinsics, camera_height_m, self.config, pitch_rad)
+        return MonocularSlam(intrinsics, camera_height_m, video_config(self.config), pitch_rad)
 
     def reset(self) -> None:
         self._pose = PlanarPose(pitch_rad=self._initial_pitch)
