@@ -730,13 +730,16 @@ def test_a_lost_turn_takes_its_heading_from_the_buildings_lines(apartment: SimWo
 
 
 def test_a_videos_slam_takes_the_video_manhattan_setting(apartment: SimWorld) -> None:
-    """Regression: with the square lines' heading on a video's frames too, the contextual
-    episodes with the video did worse (30 episodes: SR 0.567, SPL 0.279 with it, 0.700 /
-    0.381 without); a video's SLAM (for_video, and the tour bench) takes video_manhattan,
-    off by default."""
+    """A video's SLAM (for_video, and the tour bench) takes video_manhattan for manhattan:
+    on by default since the loose forward prior came with it (session 35; on its own, with
+    the 0.12 m prior, the 30 contextual episodes did worse: SR 0.567, SPL 0.279 against
+    0.700 / 0.381 without it), and None turns it off for a video alone."""
     intr = apartment.renderer.intrinsics
     robot = MonocularSlam(intr, H)
     assert robot.config.manhattan is not None
-    assert robot.for_video(intr, H, 0.0).config.manhattan is None
-    on = replace(MonocularSlamConfig(), video_manhattan=ManhattanConfig())
-    assert MonocularSlam(intr, H, on).for_video(intr, H, 0.0).config.manhattan == ManhattanConfig()
+    video = robot.for_video(intr, H, 0.0).config
+    assert video.manhattan == robot.config.video_manhattan == ManhattanConfig()
+    assert video.video_sigma[0] >= 0.3  # a kept frame of a walk moves 0.2-0.3 m
+    off = replace(MonocularSlamConfig(), video_manhattan=None)
+    assert MonocularSlam(intr, H, off).for_video(intr, H, 0.0).config.manhattan is None
+    assert MonocularSlam(intr, H, off).config.manhattan is not None

@@ -87,7 +87,10 @@ class MonocularSlamConfig:
             refine, and the pose when they cannot be tracked).
         video_sigma / video_radius_px: frames without a command (a video) are predicted at
             constant velocity with this prior (forward m, left m, yaw rad) and matched
-            within this radius (tracking pixels).
+            within this radius (tracking pixels). The forward sigma is loose (0.30 m): a
+            video's frames are kept by motion, 0.2-0.3 m apart on a walk, and a walk that
+            starts after a turn in place is predicted at no motion at all; at 0.12 m such
+            walks came out at a third of their length (scene 6's tour: 1.9 m as 0.73 m).
         video_turn_sigma_rad: the yaw prior of a video frame whose turn in place was
             measured from the pictures (direct, searched over video_sigma's yaw).
         video_sideways_carry: the part of the last frame's sideways motion that a video
@@ -98,10 +101,11 @@ class MonocularSlamConfig:
         manhattan: the heading from the building's square lines (rgb.manhattan), a tight
             yaw prior within its gate of the prediction, on a robot's frames; None for a
             place that is not built square. Off with visual_correction.
-        video_manhattan: the same for a video's frames (video_config). Off: on the tours
-            it lowered the heading error (5.0 -> 2.7 deg rms on scenes 0-4, 6.9 -> 2.5 on
-            5-9) but not the position error, and the contextual episodes did worse with
-            it (see docs/measurements.md, session 34).
+        video_manhattan: the same for a video's frames (video_config). On its own (with
+            the 0.12 m forward sigma) it lowered the tours' heading error but not their
+            position error, and the contextual episodes did worse; with the loose forward
+            sigma the 30 contextual episodes with the video did better (docs/measurements.md,
+            sessions 34 and 35).
     """
 
     tracking_width_px: int = 320
@@ -138,7 +142,7 @@ class MonocularSlamConfig:
     retrieval_candidates: int = 3
     motion_gate_sigmas: float = 3.0
     reloc_drift_sigma: tuple[float, float, float] = (0.2, 0.2, math.radians(3.0))
-    video_sigma: tuple[float, float, float] = (0.12, 0.06, math.radians(8.0))
+    video_sigma: tuple[float, float, float] = (0.30, 0.06, math.radians(8.0))
     video_radius_px: float = 50.0
     video_turn_sigma_rad: float = math.radians(2.0)
     video_sideways_carry: float = 0.0
@@ -150,7 +154,7 @@ class MonocularSlamConfig:
     motion: MotionModel = field(default_factory=MotionModel)
     direct: DirectYawConfig = field(default_factory=DirectYawConfig)
     manhattan: ManhattanConfig | None = field(default_factory=ManhattanConfig)
-    video_manhattan: ManhattanConfig | None = None
+    video_manhattan: ManhattanConfig | None = field(default_factory=ManhattanConfig)
 
 
 def video_config(config: MonocularSlamConfig) -> MonocularSlamConfig:
