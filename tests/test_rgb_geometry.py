@@ -685,8 +685,9 @@ def test_the_tour_video_bench_scores_the_slam_against_the_recorded_poses(tmp_pat
     assert r["path_length_m"] > 1.0
     # the poses compared are the frames' own: tracking this short tour is close
     assert r["ate_rigid_rmse_m"] < 0.5 and r["heading_rmse_deg"] < 5.0
-    # configured as a preview's SLAM: a video's frames take no heading from the lines
-    assert r["manhattan_frames"] == 0
+    # configured as a preview's SLAM (video_config): the video's frames take their heading
+    # from the lines too, most of them
+    assert r["manhattan_frames"] >= r["frames_used"] // 2
     assert "mean" in format_video_geometry_table(report)
 
 
