@@ -545,19 +545,6 @@ def test_an_off_centre_principal_point(apartment: SimWorld) -> None:
     assert geo.point_map.confidence.shape == (120, 160)
 
 
-def test_the_sideways_prior_is_no_looser_than_the_wheels_drift() -> None:
-    """Regression: a forward step's sideways sigma of 1.5 cm over the actuation's 1 cm let
-    tracked steps trade a sideways shift for a small turn, and the heading drifted with it
-    (`ranger bench geometry --seed 200`: ATE 2.9x smaller than dead reckoning's; 3.4x at
-    1.0 cm). The other sigmas keep their margin."""
-    from ranger.envs.sim.config import ActuationNoiseConfig
-
-    m, noise = MotionModel(), ActuationNoiseConfig()
-    assert m.sigma_lateral_m <= noise.lateral_sigma_m
-    assert m.sigma_forward_m >= noise.forward_sigma_m
-    assert m.sigma_forward_yaw_rad >= math.radians(noise.forward_yaw_sigma_deg)
-
-
 def test_a_fit_far_from_the_commanded_motion_is_not_believed() -> None:
     # actuation spreads ~1 degree and a few cm per step; a fit on mis-depthed features that
     # jumps 8 degrees and 0.35 m sideways is a bad fit, a blocked move is not

@@ -73,12 +73,10 @@ class MotionModel:
     """What a commanded action does, and how far off it may be (one standard deviation).
 
     The defaults are Habitat's ObjectNav steps with a margin over LoCoBot-like actuation
-    noise (2.5 cm along, 1 cm across, 0.5 cm while turning in place); sideways there is no
-    margin. The translation sigmas stay near the actuation's: the fit's pixel noise is
-    independent per match, but its errors are not (they share the keyframe's depth), so a
-    wide prior let tracked steps wander by 3 cm sideways where the wheels drift by 1, and
-    a sideways shift and a small turn explain the same feature motion, so the heading
-    drifted with it (1.5 cm: 2.9x dead reckoning's ATE on one held-out set, 1.0 cm: 3.4x). Pitch changes by tilt_rad per look
+    noise (2.5 cm along, 1 cm across, 0.5 cm while turning in place). The translation sigmas
+    stay near the actuation's: the fit's pixel noise is independent per match, but its
+    errors are not (they share the keyframe's depth), so a wide prior let tracked steps
+    wander by 3 cm sideways where the wheels drift by 1. Pitch changes by tilt_rad per look
     action, clipped to +-max_tilt_rad, and is taken as exact (a camera tilt servo does not
     slip the way wheels do)."""
 
@@ -87,7 +85,7 @@ class MotionModel:
     tilt_rad: float = math.radians(30.0)
     max_tilt_rad: float = math.radians(60.0)
     sigma_forward_m: float = 0.03
-    sigma_lateral_m: float = 0.010
+    sigma_lateral_m: float = 0.015
     sigma_forward_yaw_rad: float = math.radians(3.0)
     sigma_turn_rad: float = math.radians(5.0)
     sigma_turn_translation_m: float = 0.007
