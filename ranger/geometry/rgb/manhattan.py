@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ranger.camera import T_world_cam_from_agent
+
 
 @dataclass(frozen=True)
 class ManhattanConfig:
@@ -78,12 +80,12 @@ def line_directions(
     if len(seg) == 0:
         return np.empty(0), np.empty(0)
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    c, s = math.cos(pitch_rad), math.sin(pitch_rad)
+    # camera -> level frame (X right, Y forward, Z up): the camera of an agent facing +Y
+    R_level_cam = T_world_cam_from_agent(0.0, 0.0, math.pi / 2, pitch_rad, 0.0)[:3, :3]
 
     def level_rays(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        x, y = (u - cx) / fx, (v - cy) / fy
-        # camera (x right, y down, z forward) -> level (X right, Y forward, Z up), pitch up > 0
-        return np.stack([x, y * s + c, -y * c + s], axis=1)
+        rays = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], axis=1)
+        return rays @ R_level_cam.T
 
     n = np.cross(level_rays(seg[:, 0], seg[:, 1]), level_rays(seg[:, 2], seg[:, 3]))
     n /= np.linalg.norm(n, axis=1, keepdims=True)
