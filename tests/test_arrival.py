@@ -109,3 +109,22 @@ def test_a_far_foot_is_closed_in_on_unless_the_body_would_touch_an_obstacle() ->
             assert step == Action.MOVE_FORWARD
             moves = [arrival.act(level, t, s, planner, objects, g, feet) for s in (3, 4)]
             assert moves == [Action.MOVE_FORWARD] * 2
+
+
+def test_a_foot_seen_within_the_success_range_is_stopped_at() -> None:
+    """Regression (seed-6-0-000): the chair's foot was seen 0.96 m off, the robot 0.88 m
+    from the chair's footprint and in ObjectNav's 1 m already; the default 0.9 m had it try
+    to step closer, be refused by an obstacle ahead and go round for 30 more steps. The
+    default now takes a foot at up to 1 m as the arrival."""
+    contact = GroundContactConfig(enabled=True)
+    chair = MappedObject(0, _cube(1.2, 0.0), np.ones(4), 0.9, Counter(chair=3), 3)
+    level, down = Pose2D(0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0, pitch_rad=-0.5)
+    g, planner = _grids(), HierarchicalPlanner()
+    objects, oid = _map_with(chair)
+    t = _target(g, Mode.GOAL, (1.2, 0.0), oid)
+    for foot_m, after_look in ((0.96, Action.STOP), (1.1, Action.LOOK_UP)):
+        arrival = Arrival(contact, verify_looks=16, tau_obs=4, radius_m=0.18)
+        feet = [SeenFoot(0, "chair", (foot_m, 0.0), step=3)]
+        assert arrival.act(level, t, 0, planner, objects, g, feet) == Action.LOOK_DOWN
+        # in range: nothing more to do but stop; farther: level the camera to step closer
+        assert arrival.act(down, t, 1, planner, objects, g, feet) == after_look

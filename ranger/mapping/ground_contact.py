@@ -42,7 +42,10 @@ class GroundContactConfig:
     close_in_m / forward_step_m / max_close_rounds: a robot that reached an object by the
     map looks down at it and, when it sees its floor contact farther than close_in_m, steps
     forward (forward_step_m a step) until it is about that far; at most max_close_rounds
-    looks per target; face_foot_rad: before those steps, turn to the contact when it lies
+    looks per target (ObjectNav's success range is 1 m from the object's footprint, and
+    the seen contact lies at or behind its near edge: in 97 sightings over 44 `rgb`
+    episodes it read 0.01-2.3 m farther, median 0.22 m, never nearer, so a contact at
+    1.0 m is in range; 0.9 m had robots already in range step closer or go round); face_foot_rad: before those steps, turn to the contact when it lies
     more than this off the heading (half a 30-degree turn; None: step along the heading,
     which passes a contact seen off to the side); foot_memory_steps / foot_bearing_rad: the
     contact it goes by is the latest one seen in the last foot_memory_steps steps within
@@ -63,7 +66,7 @@ class GroundContactConfig:
     bottom_margin_frac: float = 0.02
     contact_rows_frac: float = 0.05
     stride_px: int = 4
-    close_in_m: float = 0.9
+    close_in_m: float = 1.0
     forward_step_m: float = 0.25
     max_close_rounds: int = 2
     face_foot_rad: float | None = math.radians(15.0)
