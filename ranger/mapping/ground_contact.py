@@ -45,8 +45,9 @@ class GroundContactConfig:
     looks per target (ObjectNav's success range is 1 m from the object's footprint, and
     the seen contact lies at or behind its near edge: in 97 sightings over 44 `rgb`
     episodes it read 0.01-2.3 m farther, median 0.22 m, never nearer, so a contact at
-    1.0 m is in range; 0.9 m had robots already in range step closer or go round); face_foot_rad: before those steps, turn to the contact when it lies
-    more than this off the heading (half a 30-degree turn; None: step along the heading,
+    1.0 m is in range; 0.9 m had robots already in range step closer or go round);
+    face_foot_rad: before those steps, turn to the contact when it lies more than this off
+    the heading (half a 30-degree turn; None: step along the heading,
     which passes a contact seen off to the side); foot_memory_steps / foot_bearing_rad: the
     contact it goes by is the latest one seen in the last foot_memory_steps steps within
     foot_bearing_rad of its heading, of the target or of anything detected with the target's
