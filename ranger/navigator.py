@@ -337,6 +337,7 @@ class Navigator:
         self._goal_text: str | None = None
         self._value: ValueMap | None = None
         self._blocked_in_row = 0
+        self._last_blocked = False  # the latest action was a forward move that did not happen
         #: floor contacts seen in the last few steps (the arrival check goes by them)
         self._feet: list[SeenFoot] = []
         #: what the robot does at a target, from the config (rebuilt by reset(); tests may
@@ -417,7 +418,8 @@ class Navigator:
             )
             self.grids.integrate_floor_scan(scan)
         self.grids.mark_footprint(pose.x_m, pose.y_m, self.config.local.radius_m)
-        if self._last_action == Action.MOVE_FORWARD and not geo.moved:
+        self._last_blocked = self._last_action == Action.MOVE_FORWARD and not geo.moved
+        if self._last_blocked:
             # a first bump may be a clipped edge (one cell, as it was); a second in a row is
             # something across the way
             arc = self.config.settings.blocked_arc_deg if self._blocked_in_row else 0.0
@@ -872,7 +874,14 @@ class Navigator:
             plan = self.local.plan(g, target.goal_mask, pose, reach)
             if plan.reached:
                 act = self.arrival.act(
-                    pose, target, self.steps, self.planner, self.objects, self.grids, self._feet
+                    pose,
+                    target,
+                    self.steps,
+                    self.planner,
+                    self.objects,
+                    self.grids,
+                    self._feet,
+                    self._last_blocked,
                 )
                 if act is not None:
                     return act, target, target.mode.value

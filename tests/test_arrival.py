@@ -128,3 +128,26 @@ def test_a_foot_seen_within_the_success_range_is_stopped_at() -> None:
         assert arrival.act(level, t, 0, planner, objects, g, feet) == Action.LOOK_DOWN
         # in range: nothing more to do but stop; farther: level the camera to step closer
         assert arrival.act(down, t, 1, planner, objects, g, feet) == after_look
+
+
+def test_a_refused_closing_step_ends_the_steps() -> None:
+    """Regression (seed-2-ctx0-001): a tv monitor's foot was seen 4 m off (the monitor
+    stands on a stand, and its lowest pixel is no floor contact), so the robot, 0.4 m from
+    the monitor, had 13 steps to take; the stand under the monitor's points passed the
+    clearance check, and it pushed into it ten times. A refused step ends the steps, and the
+    robot looks again."""
+    contact = GroundContactConfig(enabled=True, forward_step_m=0.25)
+    tv = MappedObject(0, _cube(1.0, 0.0, z_m=0.8), np.ones(4), 0.9, Counter(tv_monitor=3), 3)
+    level, down = Pose2D(0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0, pitch_rad=-0.5)
+    feet = [SeenFoot(0, "tv_monitor", (4.0, 0.0), step=3)]
+    g, planner = _grids(), HierarchicalPlanner()
+    objects, oid = _map_with(tv)
+    arrival = Arrival(contact, verify_looks=16, tau_obs=4, radius_m=0.18)
+    t = _target(g, Mode.GOAL, (1.0, 0.0), oid)
+    assert arrival.act(level, t, 0, planner, objects, g, feet) == Action.LOOK_DOWN
+    assert arrival.act(down, t, 1, planner, objects, g, feet) == Action.LOOK_UP
+    assert arrival.act(level, t, 2, planner, objects, g, feet) == Action.MOVE_FORWARD
+    assert arrival.act(level, t, 3, planner, objects, g, feet) == Action.MOVE_FORWARD
+    # the second step did not happen: no third push, the second look instead
+    refused = arrival.act(level, t, 4, planner, objects, g, feet, blocked=True)
+    assert refused == Action.LOOK_DOWN

@@ -57,10 +57,12 @@ class Arrival:
         objects: ObjectMap,
         grids: OccupancyGrids,
         feet: Sequence[SeenFoot],
+        blocked: bool = False,
     ) -> Action | None:
         """At a target: face it, then stop (goal), look closer (verify) or move on
         (frontier). None: nothing more to do here (the planner picks anew). step: the
-        navigator's step count (it sets the side of the verification looks)."""
+        navigator's step count (it sets the side of the verification looks); blocked: the
+        latest action was a forward move that did not happen."""
         if target.mode == Mode.EXPLORE:
             planner.ban(target.key, BanReason.VISITED)
             return None
@@ -71,7 +73,7 @@ class Arrival:
             return turn
         o = objects.get(target.object_id) if target.object_id is not None else None
         if self.contact.enabled and o is not None and target.mode in (Mode.GOAL, Mode.NAVIGATE):
-            action = self._close_in(pose, o, target.key, grids, feet)
+            action = self._close_in(pose, o, target.key, grids, feet, blocked)
             if action is not None:
                 return action
             if not self._close_confirmed and planner.approach_closer(o.id):
@@ -103,19 +105,24 @@ class Arrival:
         key: TargetKey,
         grids: OccupancyGrids,
         feet: Sequence[SeenFoot],
+        blocked: bool,
     ) -> Action | None:
         """Arrived by the map: check the distance by the object's foot. Monocular depth that
         bled in front of an object (or a stand-in placed from afar) puts it too near, and
         level, a foot closer than ~1.4 m is below the image. So: look down; if the foot is
         farther than close_in_m, look up, face it (it may lie off the object's mapped centre)
         and step forward the steps that distance takes (level, where tracking sees the
-        steps), unless the body would touch a mapped obstacle one step ahead; then look
-        again (max_close_rounds looks per target). The foot is the latest seen ahead of the
+        steps), unless the body would touch a mapped obstacle one step ahead or a step was
+        refused (blocked: what stopped it is not in the map, or is the object's own points,
+        which the clearance check lets pass; pushing on gets no nearer); then look again
+        (max_close_rounds looks per target). The foot is the latest seen ahead of the
         target or of its label (foot_ahead). None: stop here."""
         c = self.contact
         if key != self._close_key:
             self._close_key, self._close_rounds, self._closing_steps = key, 0, 0
             self._close_confirmed = False
+        if blocked:
+            self._closing_steps = 0
         if self._closing_steps > 0:
             if pose.pitch_rad < -_LEVEL_RAD:
                 return Action.LOOK_UP
