@@ -132,10 +132,10 @@ def test_a_foot_seen_within_the_success_range_is_stopped_at() -> None:
 
 def test_a_refused_closing_step_ends_the_steps() -> None:
     """Regression (seed-2-ctx0-001): a tv monitor's foot was seen 4 m off (the monitor
-    stands on a stand, and its lowest pixel is no floor contact), so the robot, 0.4 m from
-    the monitor, had 13 steps to take; the stand under the monitor's points passed the
-    clearance check, and it pushed into it ten times. A refused step ends the steps, and the
-    robot looks again."""
+    stands on a stand, and its lowest pixel is no floor contact), so the robot, 1.2 m from
+    the monitor, set 13 steps to take; at 0.36 m, with steps left, the stand under the
+    monitor's points passed the clearance check, and it pushed into it ten times. A refused
+    step ends the steps, and the robot looks again."""
     contact = GroundContactConfig(enabled=True, forward_step_m=0.25)
     tv = MappedObject(0, _cube(1.0, 0.0, z_m=0.8), np.ones(4), 0.9, Counter(tv_monitor=3), 3)
     level, down = Pose2D(0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0, pitch_rad=-0.5)
@@ -151,3 +151,32 @@ def test_a_refused_closing_step_ends_the_steps() -> None:
     # the second step did not happen: no third push, the second look instead
     refused = arrival.act(level, t, 4, planner, objects, g, feet, blocked=True)
     assert refused == Action.LOOK_DOWN
+
+
+def test_the_closing_steps_turn_to_a_foot_seen_aside() -> None:
+    """Regression: the close-in steps went along the heading, which faced the object's mapped
+    centre, while the foot that sent them can lie far aside (depth and pose error map an
+    object off where it stands), so the steps passed the object. The robot turns to the
+    foot first, unless it lies within face_foot_rad of the heading."""
+    bed = MappedObject(0, _cube(1.0, 0.0), np.ones(4), 0.9, Counter(bed=3), 3)
+    level, down = Pose2D(0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0, pitch_rad=-0.5)
+    for foot_xy, face, first in (
+        ((1.5, 0.9), math.radians(15.0), Action.TURN_LEFT),  # 31 degrees to the left
+        ((1.5, -0.9), math.radians(15.0), Action.TURN_RIGHT),
+        ((1.7, 0.3), math.radians(15.0), Action.MOVE_FORWARD),  # 10 degrees: step on
+        ((1.5, 0.9), None, Action.MOVE_FORWARD),  # never turned to: along the heading
+    ):
+        contact = GroundContactConfig(enabled=True, face_foot_rad=face)
+        g, planner = _grids(), HierarchicalPlanner()
+        objects, oid = _map_with(bed)
+        arrival = Arrival(contact, verify_looks=16, tau_obs=4, radius_m=0.18)
+        feet = [SeenFoot(0, "bed", foot_xy, step=3)]
+        t = _target(g, Mode.GOAL, (1.0, 0.0), oid)
+        assert arrival.act(level, t, 0, planner, objects, g, feet) == Action.LOOK_DOWN
+        assert arrival.act(down, t, 1, planner, objects, g, feet) == Action.LOOK_UP
+        assert arrival.act(level, t, 2, planner, objects, g, feet) == first, (foot_xy, face)
+        if first != Action.MOVE_FORWARD:
+            # faced (turn done): the steps go on toward the foot
+            yaw = math.atan2(foot_xy[1], foot_xy[0])
+            facing = Pose2D(0.0, 0.0, yaw)
+            assert arrival.act(facing, t, 3, planner, objects, g, feet) == Action.MOVE_FORWARD

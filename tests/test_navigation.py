@@ -404,35 +404,3 @@ def test_go_to_an_object_approaches_closer_when_its_foot_did_not_confirm(
         assert res.reason == StopReason.REACHED and res.distance_m is not None
         stops[closer] = res.distance_m
     assert stops[0.45] < stops[None] - 0.15, stops
-
-
-def test_an_rgb_robot_faces_the_foot_it_closes_in_on(
-    world: SimWorld, text: MiniLMTextEncoder
-) -> None:
-    """Regression: the close-in steps went along the heading, which faced the object's mapped
-    centre, while the foot that sent them could lie up to 45 degrees aside (depth and pose
-    error map an object off where it stands), so the steps passed the object. The robot now
-    turns to the foot first."""
-    bed, start = _level_view_of_bed(world)
-
-    gaps = {}
-    preset = get_preset("rgb")
-    for face in (math.radians(15.0), None):
-        env = SimEnv(world, seed=0)
-        env.reset(start)
-        nav = build_sim_navigator(preset, env, text, seed=0)
-        nav.arrival.contact = replace(nav.arrival.contact, face_foot_rad=face)
-        nav.look()
-        (obj,) = [o for o in nav.objects if o.label == "bed"]
-        # the map puts the bed 0.5 m nearer and 1 m aside: its points reach out that way
-        here = np.array([start.x_m, start.y_m])
-        toward = here - obj.center[:2]
-        toward /= np.linalg.norm(toward)
-        side = np.array([-toward[1], toward[0]])
-        shift = np.r_[0.5 * toward + 1.0 * side, 0.0]
-        moved = np.vstack([obj.points, obj.points + shift])
-        nav.objects.update([ObjectObservation("bed", 0.9, moved, obj.feature.copy())], nav.steps)
-        res = nav.go_to(obj.id, 60)
-        assert res.reason == StopReason.REACHED
-        gaps[face] = _gap_m(bed, env)
-    assert gaps[math.radians(15.0)] < gaps[None] - 0.1, gaps

@@ -86,3 +86,22 @@ def test_without_trusted_depth_an_object_stands_on_the_floor() -> None:
     assert np.allclose(obs.points_world[:, 0], obs.points_world[0, 0], atol=0.05)  # a vertical slab
     # without the contact prior, an object with no trusted depth is not placed at all
     assert _lifter(contact=False, band=0.2).lift(_FRAME, [_CHAIR], pm, _T, floor_z_m=0.0) == []
+
+
+def test_a_foot_is_kept_only_where_the_floor_is_seen_below_the_mask() -> None:
+    """Regression (seed-2-ctx0-001): the lowest pixel of a tv monitor on a stand is no floor
+    contact; its ray met the floor 4 m off, behind the monitor, and the robot, 0.4 m from
+    the monitor, stepped toward that foot and into the stand. Only a mask with the floor
+    seen below it keeps a foot (its depth placement is unchanged)."""
+    pm = _point_map(np.full((48, 64), 2.0, dtype=np.float32), confidence=5.0)
+    floor = np.zeros((48, 64), dtype=bool)
+    floor[38:, :] = True
+    stand = floor.copy()
+    stand[38:, 30:34] = False  # something under the box's middle ...
+    under = floor.copy()
+    under[38:, 26:38] = False  # ... and under all of it
+    lift = _lifter(contact=True, band=0.2).lift
+    for floor_px, kept in ((floor, True), (stand, True), (under, False), (None, True)):
+        (obs,) = lift(_FRAME, [_CHAIR], pm, _T, floor_z_m=0.0, floor_px=floor_px)
+        assert (obs.foot_xy_m is not None) == kept
+        assert obs.contact_range_m is None and np.allclose(obs.points_world[:, 0], 2.0, atol=1e-4)

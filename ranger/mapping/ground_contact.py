@@ -13,11 +13,12 @@ off by the image's bottom edge (refused here), one occluded at its foot, or one 
 furniture (a monitor on a desk is placed too far). Its range error grows with distance, so
 estimates are refused beyond max_range_m and nearer views supersede farther ones.
 
-Where the floor is seen right below the mask, the contact is real, and it also checks the
-depth: an object cannot stand on the floor at 4 m with its points at 1 m. Plane-sweep
-depth on a textureless surface can match something else with confidence, and a sofa 4.4 m
-away was mapped 1 m from the robot, which walked up to the phantom and stopped there
-(`depth_contradicts_contact`).
+Where the floor is seen right below the mask, the contact is real: only such contacts
+are kept for the arrival check (the lowest pixel of a monitor on a stand meets the floor
+metres behind it), and they also check the depth: an object cannot stand on the floor at
+4 m with its points at 1 m. Plane-sweep depth on a textureless surface can match
+something else with confidence, and a sofa 4.4 m away was mapped 1 m from the robot,
+which walked up to the phantom and stopped there (`depth_contradicts_contact`).
 """
 
 from __future__ import annotations

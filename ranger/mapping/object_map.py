@@ -58,7 +58,9 @@ class ObjectObservation:
     """One detection lifted to 3D: world points (meters), feature, label and score;
     contact_range_m: set when the points are a ground-contact stand-in placed at this
     horizontal range (meters), None when they come from depth; foot_xy_m: where the
-    detection's floor contact was seen (world x, y in meters), whatever placed it."""
+    detection's floor contact was seen (world x, y in meters), whatever placed it; None
+    where the floor is not seen just below the mask (the lowest pixel of a monitor on a
+    stand is no contact)."""
 
     label: str
     score: float

@@ -19,6 +19,7 @@ from ranger.mapping.ground_contact import (
     GroundContactConfig,
     depth_contradicts_contact,
     find_floor_contact,
+    floor_below,
     stand_on_floor,
 )
 from ranger.mapping.object_map import ObjectObservation
@@ -67,7 +68,8 @@ class DetectionLifter:
         """Masks and region embeddings of dets, lifted to world points through point_map
         (frame may be smaller than the camera image: masks are resampled); floor_z_m: the
         floor's height (None: no floor stand-ins); floor_px: the frame's floor mask (a
-        contact counts only where the floor is seen just below the mask)."""
+        contact counts only where the floor is seen just below the mask, for the depth
+        check and for the foot kept with the observation)."""
         contact = self.contact
         floor = floor_z_m if contact.enabled else None
         if not dets or (point_map is None and floor is None):
@@ -80,14 +82,16 @@ class DetectionLifter:
             trusted = point_map.confidence >= CONFIDENCE_THRESHOLD
         obs = []
         for d, m, f in zip(dets, masks, feats, strict=True):
-            # where it touches the floor: kept with every observation (the arrival check
-            # reads it), and the placement when depth has too little
+            # where it touches the floor: the placement when depth has too little, and kept
+            # with the observation for the arrival check where the floor is seen below it
             foot = (
                 None
                 if floor is None
                 else find_floor_contact(m, self.intrinsics, T_world_cam, floor, contact)
             )
-            foot_xy = None if foot is None else foot.xy_m
+            foot_xy = None
+            if foot is not None and (floor_px is None or floor_below(m, floor_px, contact)):
+                foot_xy = foot.xy_m
             if point_map is not None:
                 ms = mask_on_grid(m, point_map, self.intrinsics) & trusted
                 if band is not None and ms.sum() >= 3:
