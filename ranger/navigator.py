@@ -76,6 +76,11 @@ class NavigatorSettings:
     detector is prompted with besides the goal, and a random-walk policy for the floor
     baseline (stop_probability per step); initial_scan_turns: turns in place at the start of
     a fresh map (a look around costs steps but no path length) unless a goal shows up;
+    initial_floor_scan_turns: after that, the same look around with the camera tilted down
+    (one look down, these many turns; level again before the first move): a level camera
+    sees no floor within about 1.4 m, so without it the floor scan leaves a ring of unknown
+    round the start, whose frontiers hold the robot there, and the walls of a small room
+    out of the map until it bumps into them;
     parallax_moves: forward steps taken while almost nothing is mapped (less than
     parallax_area_m2) and there is nothing to head for: monocular depth needs a baseline,
     and turning in place gives none; mask_depth_band: keep only a detection's points within
@@ -103,6 +108,7 @@ class NavigatorSettings:
     random_policy: bool = False
     random_stop_probability: float = 0.01
     initial_scan_turns: int = 11
+    initial_floor_scan_turns: int = 0
     parallax_moves: int = 12
     parallax_area_m2: float = 1.5
     mask_depth_band: float | None = None
@@ -189,6 +195,7 @@ class PlanPreview:
 
 #: turns of the look round (30 degrees each) before a search with nothing to go to gives up
 _LOOK_ROUND_TURNS = 12
+_LEVEL_RAD = 0.1  # a pitch within this of level counts as level
 
 #: longest free-text query accepted (characters)
 MAX_QUERY_CHARS = 500
@@ -869,8 +876,10 @@ class Navigator:
                     continue
                 return None, None, "done"
             self._scan_turns = 0
-            if target.mode == Mode.EXPLORE and self.steps < self.config.settings.initial_scan_turns:
-                return Action.TURN_LEFT, target, "scan"
+            if target.mode == Mode.EXPLORE:
+                look = self._initial_look(pose)
+                if look is not None:
+                    return look, target, "scan"
             plan = self.local.plan(g, target.goal_mask, pose, reach)
             if plan.reached:
                 act = self.arrival.act(
@@ -917,6 +926,17 @@ class Navigator:
                 return Action.LOOK_DOWN, target, target.mode.value
             return plan.action, target, target.mode.value
         return Action.TURN_LEFT, None, "recover"
+
+    def _initial_look(self, pose: Pose2D) -> Action | None:
+        """The look around of a fresh map (settings.initial_scan_turns, then
+        initial_floor_scan_turns tilted down), or None once it is done."""
+        s = self.config.settings
+        k = self.steps - s.initial_scan_turns
+        if k < 0:
+            return Action.TURN_LEFT
+        if k > s.initial_floor_scan_turns or not s.initial_floor_scan_turns:
+            return None
+        return Action.TURN_LEFT if pose.pitch_rad < -_LEVEL_RAD else Action.LOOK_DOWN
 
     def _loosen_map(self) -> bool:
         """One more way out when nothing is reachable: first forget the videos' obstacles

@@ -18,7 +18,7 @@ from ranger.envs.sim.scene import SceneObject
 from ranger.envs.sim.views import look_at_object
 from ranger.eval.runner import EvalConfig, format_table, run_eval
 from ranger.mapping.object_map import ObjectObservation
-from ranger.navigator import ObjectSummary, StopReason
+from ranger.navigator import ObjectSummary, StepEvent, StopReason
 from ranger.perception.models.config import ModelPerceptionConfig
 from ranger.perception.sim_sensor import (
     SimDetectorNoise,
@@ -404,3 +404,45 @@ def test_go_to_an_object_approaches_closer_when_its_foot_did_not_confirm(
         assert res.reason == StopReason.REACHED and res.distance_m is not None
         stops[closer] = res.distance_m
     assert stops[0.45] < stops[None] - 0.15, stops
+
+
+@pytest.mark.parametrize("tilted_turns", [0, 11])
+def test_an_rgb_start_looks_round_level_then_tilted_down(
+    world: SimWorld, text: MiniLMTextEncoder, tilted_turns: int
+) -> None:
+    """A level camera sees no floor within about 1.4 m, so the level look round left a
+    ring of unknown round the start (its frontiers held the robot there, and a small
+    room's walls stayed off the map until it bumped into them). The `rgb` preset now looks
+    round a second time tilted down, then levels again before it moves: the ring is
+    mapped."""
+    env = SimEnv(world, seed=0)
+    env.reset(AgentState(1.2, 2.2, 0.3))  # the kitchen's middle; the bed is elsewhere
+    preset = tuned(get_preset("rgb"), "settings", initial_floor_scan_turns=tilted_turns)
+    nav = build_sim_navigator(preset, env, text)
+    acts: list[Action] = []
+    rings: list[float] = []
+
+    def ring_seen() -> float:
+        g = nav.grids
+        assert g is not None
+        rr, cc = np.mgrid[0 : g.shape[0], 0 : g.shape[1]]
+        r0, c0 = g.to_cell(0.0, 0.0)  # the start
+        d_m = np.hypot(rr - r0, cc - c0) * g.config.resolution_m
+        return float(g.free[(d_m > 0.3) & (d_m < 1.0)].mean())
+
+    def on(e: StepEvent) -> None:
+        acts.append(e.action)
+        if e.action == Action.TURN_LEFT or e.action == Action.LOOK_DOWN:
+            rings.append(ring_seen())
+
+    nav.subscribe(on)
+    looks = 11 + (1 + tilted_turns if tilted_turns else 0)
+    nav.find("bed", looks + 1)
+    tilted = [Action.LOOK_DOWN] + [Action.TURN_LEFT] * tilted_turns if tilted_turns else []
+    assert acts[:looks] == [Action.TURN_LEFT] * 11 + tilted
+    if tilted_turns:
+        assert acts[looks] == Action.LOOK_UP  # level again before the first move
+        assert rings[10] < 0.5 and rings[-1] > rings[10] + 0.2  # here 0.44 -> 0.71
+    else:
+        assert acts[looks] != Action.LOOK_DOWN
+        assert rings[-1] < 0.5
