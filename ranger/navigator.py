@@ -48,7 +48,7 @@ from ranger.perception.base import (
     Segmenter,
 )
 from ranger.planning.arrival import Arrival
-from ranger.planning.fmm import FMMPlanner, LocalPlannerConfig, Pose2D
+from ranger.planning.fmm import LEVEL_PITCH_RAD, FMMPlanner, LocalPlannerConfig, Pose2D
 from ranger.planning.high_level import (
     BanReason,
     HierarchicalPlanner,
@@ -195,7 +195,6 @@ class PlanPreview:
 
 #: turns of the look round (30 degrees each) before a search with nothing to go to gives up
 _LOOK_ROUND_TURNS = 12
-_LEVEL_RAD = 0.1  # a pitch within this of level counts as level
 
 #: longest free-text query accepted (characters)
 MAX_QUERY_CHARS = 500
@@ -920,9 +919,9 @@ class Navigator:
                     return None, target, target.mode.value
                 self.planner.ban(target.key, BanReason.UNREACHABLE)
                 continue
-            if pose.pitch_rad < -0.1:
+            if pose.pitch_rad < -LEVEL_PITCH_RAD:
                 return Action.LOOK_UP, target, target.mode.value
-            if pose.pitch_rad > 0.1:
+            if pose.pitch_rad > LEVEL_PITCH_RAD:
                 return Action.LOOK_DOWN, target, target.mode.value
             return plan.action, target, target.mode.value
         return Action.TURN_LEFT, None, "recover"
@@ -936,7 +935,7 @@ class Navigator:
             return Action.TURN_LEFT
         if k > s.initial_floor_scan_turns or not s.initial_floor_scan_turns:
             return None
-        return Action.TURN_LEFT if pose.pitch_rad < -_LEVEL_RAD else Action.LOOK_DOWN
+        return Action.TURN_LEFT if pose.pitch_rad < -LEVEL_PITCH_RAD else Action.LOOK_DOWN
 
     def _loosen_map(self) -> bool:
         """One more way out when nothing is reachable: first forget the videos' obstacles

@@ -18,11 +18,10 @@ from ranger.envs.base import Action
 from ranger.mapping.grids import OccupancyGrids
 from ranger.mapping.ground_contact import GroundContactConfig, SeenFoot, foot_ahead
 from ranger.mapping.object_map import MappedObject, ObjectMap
-from ranger.planning.fmm import Pose2D, turn_toward
+from ranger.planning.fmm import LEVEL_PITCH_RAD, Pose2D, turn_toward
 from ranger.planning.high_level import BanReason, HierarchicalPlanner, Mode, Target, TargetKey
 
 _FACE_TOLERANCE_RAD = math.radians(25)
-_LEVEL_RAD = 0.1  # a pitch within this of level counts as level
 _LOW_OBJECT_M = 0.45  # objects centred below this are looked at with the camera tilted down
 
 
@@ -86,7 +85,7 @@ class Arrival:
         # verification (a weak detection, or an object only a video showed): look down at
         # low objects, otherwise keep looking until the counters confirm it (it becomes a
         # goal) or reject it (blacklisted)
-        if o is not None and o.center[2] < _LOW_OBJECT_M and pose.pitch_rad > -_LEVEL_RAD:
+        if o is not None and o.center[2] < _LOW_OBJECT_M and pose.pitch_rad > -LEVEL_PITCH_RAD:
             return Action.LOOK_DOWN
         if target.key != self._look_key:
             self._look_key, self._looks = target.key, 0
@@ -124,7 +123,7 @@ class Arrival:
         if blocked:
             self._closing_steps = 0
         if self._closing_steps > 0:
-            if pose.pitch_rad < -_LEVEL_RAD:
+            if pose.pitch_rad < -LEVEL_PITCH_RAD:
                 return Action.LOOK_UP
             if c.face_foot_rad is not None:
                 turn = turn_toward(pose, *self._closing_xy, c.face_foot_rad)
@@ -138,7 +137,7 @@ class Arrival:
                 self._closing_steps -= 1
                 return Action.MOVE_FORWARD
             self._closing_steps = 0
-        if pose.pitch_rad > -_LEVEL_RAD:
+        if pose.pitch_rad > -LEVEL_PITCH_RAD:
             if self._close_rounds >= c.max_close_rounds:
                 return None
             self._close_rounds += 1

@@ -47,6 +47,10 @@ class LocalPlan:
     subgoal_xy: tuple[float, float] | None
 
 
+#: a camera pitch within this of level (radians) counts as level
+LEVEL_PITCH_RAD = 0.1
+
+
 @dataclass(frozen=True)
 class Pose2D:
     """Robot pose on the map: meters and radians (yaw CCW from +x, pitch up positive)."""
