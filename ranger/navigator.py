@@ -81,6 +81,12 @@ class NavigatorSettings:
     sees no floor within about 1.4 m, so without it the floor scan leaves a ring of unknown
     round the start, whose frontiers hold the robot there, and the walls of a small room
     out of the map until it bumps into them;
+    explore_pitch_rad: the camera pitch to explore at (radians, up positive; a whole number
+    of the robot's look steps, 30 degrees in the simulator): the navigator looks down or up
+    to it before it moves toward a frontier, and levels again for anything else (an object
+    to reach or verify). Looking down 30 degrees the picture still reaches the horizon and
+    meets the floor 0.47 m out instead of 1.43 m, so the floor scan maps the walls and feet
+    the robot drives toward; level, it bumped into what it had not seen from afar;
     parallax_moves: forward steps taken while almost nothing is mapped (less than
     parallax_area_m2) and there is nothing to head for: monocular depth needs a baseline,
     and turning in place gives none; mask_depth_band: keep only a detection's points within
@@ -116,6 +122,7 @@ class NavigatorSettings:
     stuck_min_hits: tuple[int, ...] = ()
     blocked_arc_deg: float = 0.0
     verify_looks: int = 16
+    explore_pitch_rad: float = 0.0
     seed: int = 0
 
 
@@ -919,12 +926,21 @@ class Navigator:
                     return None, target, target.mode.value
                 self.planner.ban(target.key, BanReason.UNREACHABLE)
                 continue
-            if pose.pitch_rad < -LEVEL_PITCH_RAD:
-                return Action.LOOK_UP, target, target.mode.value
-            if pose.pitch_rad > LEVEL_PITCH_RAD:
-                return Action.LOOK_DOWN, target, target.mode.value
+            look = self._cruise_pitch(pose, target.mode == Mode.EXPLORE)
+            if look is not None:
+                return look, target, target.mode.value
             return plan.action, target, target.mode.value
         return Action.TURN_LEFT, None, "recover"
+
+    def _cruise_pitch(self, pose: Pose2D, exploring: bool) -> Action | None:
+        """The look that brings the camera to the pitch to drive at (settings.explore_pitch_rad
+        while exploring, level otherwise); None when it is there."""
+        want = self.config.settings.explore_pitch_rad if exploring else 0.0
+        if pose.pitch_rad < want - LEVEL_PITCH_RAD:
+            return Action.LOOK_UP
+        if pose.pitch_rad > want + LEVEL_PITCH_RAD:
+            return Action.LOOK_DOWN
+        return None
 
     def _initial_look(self, pose: Pose2D) -> Action | None:
         """The look around of a fresh map (settings.initial_scan_turns, then

@@ -131,6 +131,7 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
             stuck_min_hits=(10, DEPTH_IGNORED) if floor_scan else (),
             blocked_arc_deg=90.0 if floor_scan else 0.0,
             initial_floor_scan_turns=11 if floor_scan else 0,
+            explore_pitch_rad=-math.radians(30.0) if floor_scan else 0.0,
         ),
         # the floor scan maps an object's foot as obstacles apart from the points depth
         # placed on it (a bed's top, a sofa's back): those must not hide it from the approach

@@ -413,11 +413,12 @@ def test_an_rgb_start_looks_round_level_then_tilted_down(
     """A level camera sees no floor within about 1.4 m, so the level look round left a
     ring of unknown round the start (its frontiers held the robot there, and a small
     room's walls stayed off the map until it bumped into them). The `rgb` preset now looks
-    round a second time tilted down, then levels again before it moves: the ring is
-    mapped."""
+    round a second time tilted down and sets off exploring so: the ring is mapped."""
     env = SimEnv(world, seed=0)
     env.reset(AgentState(1.2, 2.2, 0.3))  # the kitchen's middle; the bed is elsewhere
     preset = tuned(get_preset("rgb"), "settings", initial_floor_scan_turns=tilted_turns)
+    if not tilted_turns:  # and the exploring level, as before
+        preset = tuned(preset, "settings", explore_pitch_rad=0.0)
     nav = build_sim_navigator(preset, env, text)
     acts: list[Action] = []
     rings: list[float] = []
@@ -441,8 +442,35 @@ def test_an_rgb_start_looks_round_level_then_tilted_down(
     tilted = [Action.LOOK_DOWN] + [Action.TURN_LEFT] * tilted_turns if tilted_turns else []
     assert acts[:looks] == [Action.TURN_LEFT] * 11 + tilted
     if tilted_turns:
-        assert acts[looks] == Action.LOOK_UP  # level again before the first move
+        assert acts[looks] not in (Action.LOOK_UP, Action.LOOK_DOWN)  # explores tilted
         assert rings[10] < 0.5 and rings[-1] > rings[10] + 0.2  # here 0.44 -> 0.71
     else:
         assert acts[looks] != Action.LOOK_DOWN
         assert rings[-1] < 0.5
+
+
+@pytest.mark.parametrize("explore_pitch_deg", [-30.0, 0.0])
+def test_an_rgb_robot_explores_looking_down_and_levels_for_its_goal(
+    world: SimWorld, text: MiniLMTextEncoder, explore_pitch_deg: float
+) -> None:
+    """Driving level, the floor scan sees no floor within 1.43 m, so what the robot drives
+    toward is mapped only if it was seen from farther away, and pose drift or a turn
+    leaves it out: most bumps came from there. The `rgb` preset explores looking down 30
+    degrees (the floor from 0.47 m to the horizon) and levels for an object it goes to.
+    From this start it finds the bed in 200 steps; exploring level, it does not."""
+    env = SimEnv(world, seed=0)
+    env.reset(AgentState(1.2, 2.2, 0.3))  # the kitchen's middle; the bed is elsewhere
+    preset = tuned(get_preset("rgb"), "settings", explore_pitch_rad=math.radians(explore_pitch_deg))
+    nav = build_sim_navigator(preset, env, text)
+    moves: dict[str, set[float]] = {}
+    truth = env.privileged
+
+    def on(e: StepEvent) -> None:
+        if e.action == Action.MOVE_FORWARD:
+            moves.setdefault(e.mode, set()).add(round(math.degrees(truth.state.pitch_rad)))
+
+    nav.subscribe(on)
+    res = nav.find("bed", 200)
+    assert moves["explore"] == {round(explore_pitch_deg)}
+    assert moves["goal"] == {0}
+    assert res.found == bool(explore_pitch_deg)
