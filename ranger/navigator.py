@@ -77,7 +77,7 @@ class NavigatorSettings:
     baseline (stop_probability per step); initial_scan_turns: turns in place at the start of
     a fresh map (a look around costs steps but no path length) unless a goal shows up;
     initial_floor_scan_turns: after that, the same look around with the camera tilted down
-    (one look down, these many turns; level again before the first move): a level camera
+    (one look down, these many turns; then the pitch of explore_pitch_rad): a level camera
     sees no floor within about 1.4 m, so without it the floor scan leaves a ring of unknown
     round the start, whose frontiers hold the robot there, and the walls of a small room
     out of the map until it bumps into them;
