@@ -462,7 +462,7 @@ def test_an_rgb_robot_explores_looking_down_and_levels_for_its_goal(
     env.reset(AgentState(1.2, 2.2, 0.3))  # the kitchen's middle; the bed is elsewhere
     preset = tuned(get_preset("rgb"), "settings", explore_pitch_rad=math.radians(explore_pitch_deg))
     nav = build_sim_navigator(preset, env, text)
-    moves: dict[str, set[float]] = {}
+    moves: dict[str, set[int]] = {}
     truth = env.privileged
 
     def on(e: StepEvent) -> None:
