@@ -204,11 +204,15 @@ def test_priority_and_blacklist() -> None:
     assert object_key(1) not in planner.blacklist
     assert t is not None and t.mode == Mode.GOAL and t.object_id == 1
     # a target that stays unreached past the budget is blacklisted
+    # (counted in navigator steps: select runs more than once in some steps)
     planner = HierarchicalPlanner(PlannerConfig(budget_steps=5, budget_steps_per_m=0.0))
     first = planner.select(_ctx(g, []))
     assert first is not None
-    for _ in range(6):
-        planner.select(_ctx(g, []))
+    for step in range(1, 6):
+        planner.select(_ctx(g, [], step))
+        planner.select(_ctx(g, [], step))
+    assert first.key not in planner.blacklist
+    planner.select(_ctx(g, [], 6))
     assert planner.blacklist.get(first.key) == BanReason.OVER_BUDGET
     # the budget grows with the path when chosen (a far goal a video showed needs longer)
     planner = HierarchicalPlanner(PlannerConfig(budget_steps=5, budget_steps_per_m=6.0))
@@ -217,12 +221,44 @@ def test_priority_and_blacklist() -> None:
     assert first is not None
     d0 = float(ctx.reach[first.goal_mask].min())
     assert d0 > 1.0
-    for _ in range(6):
-        planner.select(_ctx(g, []))
+    for step in range(1, 7):
+        planner.select(_ctx(g, [], step))
     assert first.key not in planner.blacklist
-    for _ in range(int(6.0 * d0)):
-        planner.select(_ctx(g, []))
+    for step in range(7, 7 + int(6.0 * d0)):
+        planner.select(_ctx(g, [], step))
     assert planner.blacklist.get(first.key) == BanReason.OVER_BUDGET
+
+
+def test_a_target_chosen_again_keeps_its_count() -> None:
+    """Regression (seed-7-ctx0-001, `rgb` with a video): pressed against a wall, the robot
+    found nothing reachable with the full inflation, and the retry with relaxed inflation
+    chose its goal anew in the same step, which restarted the goal's step count and budget
+    every step; it kept a toilet behind the wall as its goal for 150 steps. A target chosen
+    again within resume_steps carries on with its count; one left for longer starts afresh."""
+    g = _grids()
+    _room(g, door=True)
+    planner = HierarchicalPlanner(PlannerConfig(budget_steps=5, budget_steps_per_m=0.0))
+    first = planner.select(_ctx(g, [], 0))
+    assert first is not None
+    walled = replace(_ctx(g, []), reach=np.full(g.shape, np.inf, np.float32))
+    for step in range(1, 6):
+        assert planner.select(replace(walled, step=step)) is None  # nothing reachable
+        assert planner.select(_ctx(g, [], step)).key == first.key  # type: ignore[union-attr]
+    assert first.key not in planner.blacklist
+    planner.select(_ctx(g, [], 6))
+    assert planner.blacklist.get(first.key) == BanReason.OVER_BUDGET
+    # left for longer than resume_steps: a fresh count
+    planner = HierarchicalPlanner(
+        PlannerConfig(budget_steps=5, budget_steps_per_m=0.0, resume_steps=2)
+    )
+    first = planner.select(_ctx(g, [], 0))
+    for step in range(1, 4):
+        planner.select(_ctx(g, [], step))
+    assert planner.select(replace(walled, step=4)) is None
+    planner.select(replace(walled, step=7))
+    for step in range(8, 13):
+        assert planner.select(_ctx(g, [], step)).key == first.key  # type: ignore[union-attr]
+    assert first.key not in planner.blacklist
 
 
 def test_forgiving_frontiers_keeps_object_bans() -> None:
@@ -537,9 +573,10 @@ def test_a_detour_restarts_the_progress_count() -> None:
     goal_feat = np.array([1.0, 0.0], np.float32)
     bed = _object(np.array([[1.2, 0.0, 0.4], [1.25, 0.0, 0.4]]), goal_feat, 0.9, oid=1)
     base = _ctx(g, [bed], step=10)  # last detected at step 0, not now
+    steps = iter(range(10, 100))
 
     def at(extra_m: float) -> PlanContext:
-        return replace(base, reach=base.reach + np.float32(extra_m))
+        return replace(base, reach=base.reach + np.float32(extra_m), step=next(steps))
 
     planner = HierarchicalPlanner(PlannerConfig(stall_steps=3))
     for _ in range(2):  # chosen, then measured

@@ -110,7 +110,10 @@ class PlannerConfig:
     floor scan maps an object's foot apart from the points depth gave it);
     object_hysteresis_m: path meters another matching object must be nearer by to replace
     the object being approached (two fragments of one bed took turns as the goal until both
-    failed verification)."""
+    failed verification); resume_steps: a target chosen again within this many steps of
+    being left carries on with the steps, budget and progress it had (a one-step switch, or
+    the retry with relaxed inflation when the robot is pressed against a wall, restarted its
+    count every step, and a robot stuck behind a wall kept its goal for 150 steps)."""
 
     sigma_obj: float = 0.7
     tau_obs: int = 4
@@ -130,6 +133,7 @@ class PlannerConfig:
     ban_radius_m: float = 0.6
     own_margin_m: float = 0.1
     object_hysteresis_m: float = 1.0
+    resume_steps: int = 10
 
 
 @dataclass(frozen=True, eq=False)
@@ -269,16 +273,27 @@ def _distance_m(grids: OccupancyGrids, cells: np.ndarray, xy: tuple[float, float
 
 
 @dataclass
+class _Pursuit:
+    """Progress toward one target: steps it has been the target, its step budget, the best
+    path distance to it (meters), the step count of the latest progress, and the navigator
+    step it was last counted at (a step counts once, however often select runs in it)."""
+
+    budget: float
+    steps: int = 0
+    best_distance_m: float = math.inf
+    last_progress: int = 0
+    counted_at: int = 0
+
+
+@dataclass
 class HierarchicalPlanner:
     """Stateful per episode (current target, blacklist)."""
 
     config: PlannerConfig = field(default_factory=PlannerConfig)
     blacklist: dict[TargetKey, BanReason] = field(default_factory=dict)
     _current: Target | None = None
-    _since: int = 0
-    _budget: float = math.inf
-    _best_distance: float = math.inf
-    _last_progress: int = 0
+    # the current target's progress, and that of targets left within resume_steps
+    _pursuits: dict[TargetKey, _Pursuit] = field(default_factory=dict)
     _banned_xy: list[tuple[float, float]] = field(default_factory=list)
     _closer: set[int] = field(default_factory=set)
 
@@ -287,10 +302,7 @@ class HierarchicalPlanner:
         self._banned_xy.clear()
         self._closer.clear()
         self._current = None
-        self._since = 0
-        self._budget = math.inf
-        self._best_distance = math.inf
-        self._last_progress = 0
+        self._pursuits.clear()
 
     def matches(self, o: MappedObject, ctx: PlanContext) -> bool:
         s = float(o.feature @ ctx.goal_embedding)
@@ -358,8 +370,10 @@ class HierarchicalPlanner:
     def select(self, ctx: PlanContext) -> Target | None:
         """The waypoint for this step, or None when nothing reachable is left."""
         c = self.config
-        if self._current is not None:
-            self._since += 1
+        p = self._pursuits.get(self._current.key) if self._current is not None else None
+        if self._current is not None and p is not None and ctx.step != p.counted_at:
+            p.steps += 1
+            p.counted_at = ctx.step
             d = (
                 float(ctx.reach[self._current.goal_mask].min())
                 if self._current.goal_mask.any()
@@ -367,13 +381,13 @@ class HierarchicalPlanner:
             )
             # nearer, or the map showed the way to be longer (a wall where none was
             # mapped, a doorway marked blocked): progress counts from here
-            if d < self._best_distance - 0.25 or (
-                math.isfinite(d) and d > self._best_distance + c.detour_m
+            if d < p.best_distance_m - 0.25 or (
+                math.isfinite(d) and d > p.best_distance_m + c.detour_m
             ):
-                self._best_distance, self._last_progress = d, self._since
-            if self._since > self._budget:
+                p.best_distance_m, p.last_progress = d, p.steps
+            if p.steps > p.budget:
                 self.ban(self._current.key, BanReason.OVER_BUDGET)
-            elif self._since - self._last_progress > c.stall_steps:
+            elif p.steps - p.last_progress > c.stall_steps:
                 self.ban(self._current.key, BanReason.NO_PROGRESS)
         for o in ctx.objects:
             key = object_key(o.id)
@@ -405,14 +419,16 @@ class HierarchicalPlanner:
             )
         if pick is None:
             pick = self._frontier(ctx)
-        if pick is None or self._current is None or pick.key != self._current.key:
-            self._since = 0
-            self._best_distance, self._last_progress = math.inf, 0
-            d0 = ctx.reach[pick.goal_mask] if pick is not None else np.empty(0)
+        self._pursuits = {
+            k: q
+            for k, q in self._pursuits.items()
+            if ctx.step - q.counted_at <= c.resume_steps and k not in self.blacklist
+        }
+        if pick is not None and pick.key not in self._pursuits:
+            d0 = ctx.reach[pick.goal_mask]
             d0 = d0[np.isfinite(d0)]
-            self._budget = c.budget_steps + c.budget_steps_per_m * (
-                float(d0.min()) if d0.size else 0.0
-            )
+            budget = c.budget_steps + c.budget_steps_per_m * (float(d0.min()) if d0.size else 0.0)
+            self._pursuits[pick.key] = _Pursuit(budget, counted_at=ctx.step)
         self._current = pick
         return pick
 
