@@ -885,6 +885,7 @@ class Navigator:
             if target.mode == Mode.EXPLORE:
                 look = self._initial_look(pose)
                 if look is not None:
+                    self.planner.not_pursued()
                     return look, target, "scan"
             plan = self.local.plan(g, target.goal_mask, pose, reach)
             if plan.reached:

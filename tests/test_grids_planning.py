@@ -229,6 +229,25 @@ def test_priority_and_blacklist() -> None:
     assert planner.blacklist.get(first.key) == BanReason.OVER_BUDGET
 
 
+def test_look_round_steps_do_not_count_against_a_target() -> None:
+    """Regression (seed-6-0-002, `rgb`): the door beside the start was the target during
+    the look round of a fresh map, which turns in place for two dozen steps; it was given
+    up for want of progress, and the robot never went through it. Steps the navigator
+    marks not_pursued count toward neither the stall nor the budget."""
+    g = _grids()
+    _room(g, door=True)
+    planner = HierarchicalPlanner(PlannerConfig(stall_steps=5, budget_steps=8))
+    first = planner.select(_ctx(g, [], 0))
+    assert first is not None
+    for step in range(1, 30):  # looking round: no progress, nothing counted
+        assert planner.select(_ctx(g, [], step)).key == first.key  # type: ignore[union-attr]
+        planner.not_pursued()
+    assert first.key not in planner.blacklist
+    for step in range(30, 37):  # pursued, and no nearer: given up
+        planner.select(_ctx(g, [], step))
+    assert planner.blacklist.get(first.key) == BanReason.NO_PROGRESS
+
+
 def test_a_target_chosen_again_keeps_its_count() -> None:
     """Regression (seed-7-ctx0-001, `rgb` with a video): pressed against a wall, the robot
     found nothing reachable with the full inflation, and the retry with relaxed inflation

@@ -335,6 +335,16 @@ class HierarchicalPlanner:
                 self._banned_xy.append(self._current.xy)  # the whole neighbourhood, not one cell
             self._current = None
 
+    def not_pursued(self) -> None:
+        """The step just counted was not spent going to the current target (the look round
+        of a fresh map): it counts toward neither its budget nor its stall. A door beside
+        the start was given up for want of progress during the look round, and the robot
+        never went through it (seed-6-0-002, `rgb`)."""
+        p = self._pursuits.get(self._current.key) if self._current is not None else None
+        if p is not None and p.steps > 0:
+            p.steps -= 1
+            p.last_progress = min(p.last_progress, p.steps)
+
     def approach_closer(self, object_id: int) -> bool:
         """From now on approach this object to approach_closer_m: the robot arrived by the
         map, and the object's foot did not confirm that it is in range (not seen, or the
