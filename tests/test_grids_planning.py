@@ -229,6 +229,31 @@ def test_priority_and_blacklist() -> None:
     assert planner.blacklist.get(first.key) == BanReason.OVER_BUDGET
 
 
+def test_progress_counts_on_the_relaxed_reach_field() -> None:
+    """Found tracing seed-3-ctx0-001 (`rgb`): pressed against a wall, the full inflation
+    reaches nothing and the target is chosen again on the relaxed reach field, but the
+    way was measured on the full field, where it stayed infinite for 25 steps, so no step
+    could count as progress. Progress is measured on the field the target is chosen on.
+    (In that run the way, measured, did not shrink either: the frontier is still given
+    up there, rightly.)"""
+    g = _grids()
+    _room(g, door=True)
+    planner = HierarchicalPlanner(PlannerConfig(stall_steps=5))
+    base = _ctx(g, [], 0)
+    walled = replace(base, reach=np.full(g.shape, np.inf, np.float32))
+    first = planner.select(base)
+    assert first is not None
+    for step in range(1, 20):  # squeezed: only the relaxed field reaches it, nearer each step
+        assert planner.select(replace(walled, step=step)) is None
+        relaxed = replace(base, reach=base.reach + np.float32(2.0 - 0.1 * step), step=step)
+        assert planner.select(relaxed).key == first.key  # type: ignore[union-attr]
+    assert first.key not in planner.blacklist
+    for step in range(20, 28):  # and then no nearer: given up
+        planner.select(replace(walled, step=step))
+        planner.select(replace(base, reach=base.reach + np.float32(0.1), step=step))
+    assert planner.blacklist.get(first.key) == BanReason.NO_PROGRESS
+
+
 def test_look_round_steps_do_not_count_against_a_target() -> None:
     """Regression (seed-6-0-002, `rgb`): the door beside the start was the target during
     the look round of a fresh map, which turns in place for two dozen steps; it was given

@@ -384,17 +384,6 @@ class HierarchicalPlanner:
         if self._current is not None and p is not None and ctx.step != p.counted_at:
             p.steps += 1
             p.counted_at = ctx.step
-            d = (
-                float(ctx.reach[self._current.goal_mask].min())
-                if self._current.goal_mask.any()
-                else math.inf
-            )
-            # nearer, or the map showed the way to be longer (a wall where none was
-            # mapped, a doorway marked blocked): progress counts from here
-            if d < p.best_distance_m - 0.25 or (
-                math.isfinite(d) and d > p.best_distance_m + c.detour_m
-            ):
-                p.best_distance_m, p.last_progress = d, p.steps
             if p.steps > p.budget:
                 self.ban(self._current.key, BanReason.OVER_BUDGET)
             elif p.steps - p.last_progress > c.stall_steps:
@@ -434,11 +423,21 @@ class HierarchicalPlanner:
             for k, q in self._pursuits.items()
             if ctx.step - q.counted_at <= c.resume_steps and k not in self.blacklist
         }
-        if pick is not None and pick.key not in self._pursuits:
-            d0 = ctx.reach[pick.goal_mask]
-            d0 = d0[np.isfinite(d0)]
-            budget = c.budget_steps + c.budget_steps_per_m * (float(d0.min()) if d0.size else 0.0)
-            self._pursuits[pick.key] = _Pursuit(budget, counted_at=ctx.step)
+        if pick is not None:
+            way = ctx.reach[pick.goal_mask]
+            d = float(way.min()) if way.size else math.inf
+            p = self._pursuits.get(pick.key)
+            if p is None:
+                budget = c.budget_steps + c.budget_steps_per_m * (d if math.isfinite(d) else 0.0)
+                p = self._pursuits[pick.key] = _Pursuit(budget, counted_at=ctx.step)
+            # measured on the reach field it was chosen on (the retry with relaxed
+            # inflation's, when the robot is pressed against a wall and the full one
+            # reaches nothing); nearer, or the map showed the way to be longer (a wall
+            # where none was mapped, a doorway marked blocked): progress counts from here
+            if d < p.best_distance_m - 0.25 or (
+                math.isfinite(d) and d > p.best_distance_m + c.detour_m
+            ):
+                p.best_distance_m, p.last_progress = d, p.steps
         self._current = pick
         return pick
 
