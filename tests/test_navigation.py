@@ -472,5 +472,8 @@ def test_an_rgb_robot_explores_looking_down_and_levels_for_its_goal(
     nav.subscribe(on)
     res = nav.find("bed", 200)
     assert moves["explore"] == {round(explore_pitch_deg)}
-    assert moves["goal"] == {0}
     assert res.found == bool(explore_pitch_deg)
+    if res.found:
+        assert moves["goal"] == {0}
+    else:  # exploring level it may never get a goal to move to; any goal moves are level
+        assert moves.get("goal", {0}) == {0}
