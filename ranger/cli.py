@@ -330,6 +330,12 @@ def demo(
         rerun_target = RerunTarget.parse(rerun)
     except ValueError as err:
         raise _fail(str(err)) from None
+    category = query.strip().replace(" ", "_")
+    if nav_preset.needs_ground_truth and category not in OBJECTNAV_CATEGORIES:
+        raise _fail(
+            f"preset {preset!r} reads the true distance to the goal, so the query must be one "
+            f"of {', '.join(OBJECTNAV_CATEGORIES)}; got {query!r}"
+        )
     world = _world(seed, rooms, None)
     sc = world.scene
     typer.echo(
@@ -345,7 +351,6 @@ def demo(
             )
     typer.echo(_object_table(world))
 
-    category = query.strip().replace(" ", "_")
     env = SimEnv(world, seed=seed)
     if category in OBJECTNAV_CATEGORIES and world.goal(category).view_points.any():
         ep = generate_episodes(
@@ -360,7 +365,16 @@ def demo(
     else:
         env.reset()
         typer.echo(f"\nfind {query!r} from a random start")
-    nav = build_sim_navigator(nav_preset, env, MiniLMTextEncoder(), seed=seed)
+    try:
+        nav = build_sim_navigator(
+            nav_preset,
+            env,
+            MiniLMTextEncoder(),
+            seed=seed,
+            goal_category=category if category in OBJECTNAV_CATEGORIES else None,
+        )
+    except ValueError as err:
+        raise _fail(str(err)) from None
 
     def show(ev: StepEvent) -> None:
         if ev.step % 20 == 0 or ev.action is Action.STOP:

@@ -51,6 +51,7 @@ from ranger.planning.arrival import Arrival
 from ranger.planning.fmm import LEVEL_PITCH_RAD, FMMPlanner, LocalPlannerConfig, Pose2D
 from ranger.planning.high_level import (
     BanReason,
+    GoalDistance,
     HierarchicalPlanner,
     Mode,
     PlanContext,
@@ -249,7 +250,8 @@ class Navigator:
     """RANGER's loop over an Environment with swappable geometry and perception.
 
     Maps persist across calls until reset(); each find / go_to runs until success, give-up,
-    the step limit or cancel().
+    the step limit or cancel(). goal_distance: ground truth for the oracle-frontier bound
+    (an evaluation episode's one goal; required by planner.frontier_choice ORACLE only).
     """
 
     def __init__(
@@ -262,6 +264,7 @@ class Navigator:
         config: NavigatorConfig | None = None,
         intrinsics: CameraIntrinsics | None = None,
         floor: FloorSegmenter | None = None,
+        goal_distance: GoalDistance | None = None,
     ) -> None:
         self.env = env
         self.geometry = geometry
@@ -289,7 +292,7 @@ class Navigator:
             self.config.settings.mask_depth_band,
         )
         self.local = FMMPlanner(self.config.local)
-        self.planner = HierarchicalPlanner(self.config.planner)
+        self.planner = HierarchicalPlanner(self.config.planner, goal_distance)
         self._listeners: list[Callable[[StepEvent], None]] = []
         self._cancel = threading.Event()
         #: held while a step changes the maps; readers on other threads take it too
@@ -316,9 +319,10 @@ class Navigator:
         perception: Perception,
         config: NavigatorConfig | None = None,
         intrinsics: CameraIntrinsics | None = None,
+        goal_distance: GoalDistance | None = None,
     ) -> Navigator:
         """A navigator whose detector, segmenter, embedder and floor segmenter are
-        perception's."""
+        perception's (goal_distance: see Navigator)."""
         return cls(
             env,
             geometry,
@@ -328,6 +332,7 @@ class Navigator:
             config,
             intrinsics,
             floor=perception.floor,
+            goal_distance=goal_distance,
         )
 
     # -- state ---------------------------------------------------------------------------

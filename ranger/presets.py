@@ -4,6 +4,9 @@
   RANGER's full hierarchical planner; perception from the simulator's semantic sensor.
 - ``privileged-nearest-frontier``: the same with nearest-frontier exploration (ablation of
   the high-level planner).
+- ``privileged-oracle-frontier``: the same with frontiers scored by the true path to the
+  goal through them (an upper bound: what a perfect value map could give; evaluation only,
+  it reads the simulator's geodesic distances).
 - ``random``: a random walk that calls stop at random (the floor).
 - ``rgb``: RGB-only geometry (planar keyframe SLAM from the camera alone, metric scale from
   the floor, plane-sweep depth; geometry/rgb/) and the floor scan (mapping/floor_scan.py:
@@ -37,7 +40,7 @@ from ranger.context.access import VideoInputs
 from ranger.context.video import VideoStream
 from ranger.envs.base import Environment
 from ranger.envs.sim.categories import DISTRACTOR_CATEGORIES, OBJECTNAV_CATEGORIES
-from ranger.envs.sim.env import SimEnv, SimWorld
+from ranger.envs.sim.env import SimEnv, SimWorld, TrueGoalDistance
 from ranger.envs.sim.video import TourPlayback
 from ranger.geometry.base import GeometryBackend
 from ranger.geometry.depth_pose import DepthPoseGeometry, DepthPoseSource
@@ -75,6 +78,17 @@ class Preset:
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     geometry_config: PrivilegedGeometryConfig = field(default_factory=PrivilegedGeometryConfig)
     slam: MonocularSlamConfig = field(default_factory=MonocularSlamConfig)
+
+    def __post_init__(self) -> None:
+        if self.needs_ground_truth and self.geometry != GeometryKind.PRIVILEGED:
+            # the truth is in the world frame, which only true poses share
+            raise ValueError(f"preset {self.name!r}: the oracle frontier needs true poses")
+
+    @property
+    def needs_ground_truth(self) -> bool:
+        """Whether the planner reads the goal's true distance (an evaluation bound, which
+        runs on the simulator only, with the episode's goal category)."""
+        return self.navigator.planner.frontier_choice == FrontierChoice.ORACLE
 
     def geometry_for(self, env: Environment, intrinsics: CameraIntrinsics) -> GeometryBackend:
         """The RGB-only backend of an RGB preset (privileged presets need a depth source:
@@ -165,6 +179,15 @@ PRESETS: Mapping[str, Preset] = MappingProxyType(
             navigator=replace(
                 _TRUE_DEPTH,
                 planner=replace(_TRUE_DEPTH.planner, frontier_choice=FrontierChoice.NEAREST),
+            ),
+        ),
+        "privileged-oracle-frontier": Preset(
+            "privileged-oracle-frontier",
+            "true depth + pose, frontiers scored by the true distance to the goal (upper "
+            "bound of the value map; evaluation only)",
+            navigator=replace(
+                _TRUE_DEPTH,
+                planner=replace(_TRUE_DEPTH.planner, frontier_choice=FrontierChoice.ORACLE),
             ),
         ),
         "random": Preset(
@@ -269,10 +292,21 @@ def build_sim_navigator(
     text: MiniLMTextEncoder,
     seed: int = 0,
     perception: Perception | None = None,
+    goal_category: str | None = None,
 ) -> Navigator:
     """Assemble a navigator for the built-in simulator from a preset. Model perception can
     be passed in to share loaded models between episodes; the simulator's semantic sensor is
-    bound to one environment and always built here."""
+    bound to one environment and always built here. goal_category: the episode's goal, which
+    a preset that needs ground truth (the oracle frontier) must be given."""
+    goal_distance = None
+    if preset.needs_ground_truth:
+        if goal_category is None or not env.world.scene.objects_of(goal_category):
+            raise ValueError(
+                f"preset {preset.name!r} is an evaluation bound that reads the true distance "
+                "to the goal: it needs one of the scene's object categories as the goal "
+                f"(got {goal_category!r}); run it through `ranger eval`"
+            )
+        goal_distance = TrueGoalDistance(env.world, goal_category)
     geometry: GeometryBackend
     if preset.geometry == GeometryKind.RGB:
         geometry = preset.geometry_for(env, env.intrinsics)
@@ -281,7 +315,7 @@ def build_sim_navigator(
     if perception is None or isinstance(preset.perception, SimPerceptionConfig):
         perception = build_perception(preset, env, text, seed)
     cfg = replace(preset.navigator, settings=replace(preset.navigator.settings, seed=seed))
-    return Navigator.with_perception(env, geometry, perception, cfg)
+    return Navigator.with_perception(env, geometry, perception, cfg, goal_distance=goal_distance)
 
 
 def build_robot_navigator(

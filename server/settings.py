@@ -111,11 +111,18 @@ class ServerSettings:
             )
 
     def nav_preset(self) -> Preset:
-        """The navigation preset with the model settings applied (ValueError if unknown)."""
+        """The navigation preset with the model settings applied (ValueError if unknown or
+        an evaluation-only bound)."""
         from ranger.presets import configure_models, get_preset
 
+        preset = get_preset(self.preset)
+        if preset.needs_ground_truth:
+            raise ValueError(
+                f"preset {self.preset!r} is an evaluation bound that reads the simulator's "
+                "true distance to the goal; the server takes any other preset"
+            )
         return configure_models(
-            get_preset(self.preset),
+            preset,
             self.detector_model,
             self.segmenter_model,
             self.embedder_model,

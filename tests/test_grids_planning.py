@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
@@ -20,6 +20,7 @@ from ranger.perception.base import strip_edges
 from ranger.planning.fmm import FMMPlanner, Pose2D, line_free
 from ranger.planning.high_level import (
     BanReason,
+    FrontierChoice,
     HierarchicalPlanner,
     Mode,
     PlanContext,
@@ -754,3 +755,40 @@ def test_a_frontier_the_robot_stood_at_stays_visited() -> None:
             assert t is not None and not is_patch(t), (x, t.description)
     # a second chance once nothing else is left, like any frontier given up
     assert planner.forgive_frontiers()
+
+
+@dataclass(frozen=True)
+class _GoalAt:
+    """A GoalDistance: straight-line distance to one point (a hand-made ground truth)."""
+
+    xy: tuple[float, float]
+
+    def distance_m(self, xy: tuple[float, float]) -> float:
+        return math.dist(self.xy, xy)
+
+
+def test_oracle_frontier_heads_for_the_goal_not_the_nearest_door() -> None:
+    g = _grids(8.0)
+    _room(g, door=True)
+    lo, hi = g.to_cell(-1.5, -1.5), g.to_cell(1.5, 1.5)
+    mid = (lo[0] + hi[0]) // 2
+    g.obstacle_hits[mid - 10 : mid + 10, lo[1]] = 0  # a west door as well
+    g._grow(0, 0, g.shape[0] - 1, g.shape[1] - 1)
+    reach = FMMPlanner().reach_field(g, Pose2D(-0.8, 0.0, 0.0))
+    ctx = replace(_ctx(g, []), reach=reach)
+    assert len(g.frontiers()) == 2
+
+    def pick(choice: FrontierChoice, goal: _GoalAt | None = None) -> Target:
+        planner = HierarchicalPlanner(PlannerConfig(frontier_choice=choice), goal)
+        t = planner.select(ctx)
+        assert t is not None and t.mode == Mode.EXPLORE
+        return t
+
+    assert pick(FrontierChoice.NEAREST).xy[0] < -1.0  # the west door, 0.7 m away
+    # the goal lies 3 m east: through the east door the way is shorter overall
+    assert pick(FrontierChoice.ORACLE, _GoalAt((4.5, 0.0))).xy[0] > 1.0
+    assert pick(FrontierChoice.ORACLE, _GoalAt((-4.5, 0.0))).xy[0] < -1.0
+    # no way on from either: both count alike, and the nearer door wins
+    assert pick(FrontierChoice.ORACLE, _GoalAt((math.inf, 0.0))).xy[0] < -1.0
+    with pytest.raises(ValueError, match="goal_distance"):
+        HierarchicalPlanner(PlannerConfig(frontier_choice=FrontierChoice.ORACLE))

@@ -504,6 +504,9 @@ def test_model_settings_reach_the_preset(tmp_path: Path) -> None:
         ServerSettings(preset="paper", device="tpu").nav_preset()
     with pytest.raises(ValueError, match="simulator's semantic sensor"):
         ServerSettings(detector_model="x").nav_preset()
+    # the oracle bound reads the simulator's truth: no server runs it
+    with pytest.raises(ValueError, match="evaluation bound"):
+        ServerSettings(preset="privileged-oracle-frontier").nav_preset()
     # a missing model folder stops the server before it serves, naming the folder
     with pytest.raises(ModelNotAvailableError, match=r"no config\.json"):
         build_session(s)

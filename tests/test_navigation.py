@@ -122,7 +122,10 @@ def test_one_episode_per_preset(
         preset = tiny_preset(preset)
     env = SimEnv(world, seed=0)
     env.reset(easy_start(world, "bed"))
-    nav = build_sim_navigator(preset, env, text)
+    if preset.needs_ground_truth:
+        with pytest.raises(ValueError, match="evaluation bound"):
+            build_sim_navigator(preset, env, text)
+    nav = build_sim_navigator(preset, env, text, goal_category="bed")
     events = []
     nav.subscribe(events.append)
     rgb = preset.geometry == GeometryKind.RGB
@@ -271,6 +274,10 @@ def test_eval_runner_report_fields() -> None:
     assert "privileged" in format_table([rep])
     with pytest.raises(ValueError, match="unknown preset"):
         run_eval(EvalConfig("nope"))
+    # the oracle's truth is in the world frame, which only true poses share
+    oracle = get_preset("privileged-oracle-frontier")
+    with pytest.raises(ValueError, match="needs true poses"):
+        replace(oracle, geometry=GeometryKind.RGB)
 
 
 def test_parallax_moves_turn_away_from_a_wall(text: MiniLMTextEncoder) -> None:

@@ -142,6 +142,21 @@ def test_cli_eval_and_demo(tmp_path: Path) -> None:
     assert doc["episodes"] == 2 and doc["preset"] == "random" and "SR" in res.output
     res = r.invoke(app, ["eval", "--preset", "nope"])
     assert res.exit_code == 2 and "unknown preset 'nope'" in res.output
+    # the oracle bound needs a goal category to read the truth of; nothing is written
+    res = r.invoke(
+        app,
+        [
+            "demo",
+            "--preset",
+            "privileged-oracle-frontier",
+            "--query",
+            "somewhere to sit",
+            "--out",
+            str(tmp_path / "oracle"),
+        ],
+    )
+    assert res.exit_code == 2 and "must be one of" in res.output, res.output
+    assert not (tmp_path / "oracle").exists()
     res = r.invoke(
         app,
         [

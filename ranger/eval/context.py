@@ -140,7 +140,9 @@ def preview_scene(
     """The preset's prior map of a tour video (built with a navigator of the preset)."""
     env = SimEnv(world, seed=seed)
     env.reset(AgentState(episode.start_x_m, episode.start_y_m, episode.start_yaw_rad))
-    nav = build_sim_navigator(preset, env, text, seed=seed, perception=perception)
+    nav = build_sim_navigator(
+        preset, env, text, seed=seed, perception=perception, goal_category=episode.category
+    )
     stream = open_video(video)
     inputs = SimVideoAdapter(preset, world, text, seed).inputs(stream)
     return build_prior(nav, stream, inputs.frames, inputs.geometry, inputs.perception)

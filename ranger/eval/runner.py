@@ -89,7 +89,9 @@ def run_episode(
     map, added before the episode starts (it attaches when the robot recognises it)."""
     env = SimEnv(world, seed=seed)
     env.reset(AgentState(episode.start_x_m, episode.start_y_m, episode.start_yaw_rad))
-    nav = build_sim_navigator(preset, env, text, seed=seed, perception=perception)
+    nav = build_sim_navigator(
+        preset, env, text, seed=seed, perception=perception, goal_category=episode.category
+    )
     if prior is not None:
         nav.look()
         nav.add_prior(prior)

@@ -10,7 +10,9 @@ of the path when chosen) and objects that failed verification: seen tau_obs
 times without being detected, more often missed than detected.
 
 The nearest-frontier ablation keeps rule 1 (go to a confident match) and replaces rules
-2-3 by the nearest reachable frontier.
+2-3 by the nearest reachable frontier. The oracle-frontier bound keeps rules 1-2 and scores
+frontiers by the true path to the goal through them (GoalDistance, the simulator's
+geodesic): how much any value map could gain over nearest-frontier on an episode set.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from functools import cached_property
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -71,6 +74,8 @@ _RETRIABLE = frozenset({BanReason.NO_PROGRESS, BanReason.OVER_BUDGET, BanReason.
 #: a frontier with a cell this close (meters) to the current exploration target's position
 #: is that target (its cells drift as the map grows)
 _SAME_FRONTIER_M = 1.0
+#: meters the oracle counts for a frontier with no true way on to the goal
+_NO_WAY_M = 100.0
 
 
 class Mode(StrEnum):
@@ -83,6 +88,15 @@ class Mode(StrEnum):
 class FrontierChoice(StrEnum):
     VALUE = "value"  # RANGER's value-guided choice
     NEAREST = "nearest"  # ablation
+    ORACLE = "oracle"  # upper bound: the true distance to the goal (needs a GoalDistance)
+
+
+class GoalDistance(Protocol):
+    """Ground truth for the oracle-frontier bound (evaluation only, never on a robot)."""
+
+    def distance_m(self, xy: tuple[float, float]) -> float:
+        """Shortest walkable distance (meters) from a map point to the goal, inf if none."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -287,15 +301,24 @@ class _Pursuit:
 
 @dataclass
 class HierarchicalPlanner:
-    """Stateful per episode (current target, blacklist)."""
+    """Stateful per episode (current target, blacklist). goal_distance: the ground truth
+    that FrontierChoice.ORACLE scores frontiers by (required for it, unused otherwise)."""
 
     config: PlannerConfig = field(default_factory=PlannerConfig)
+    goal_distance: GoalDistance | None = None
     blacklist: dict[TargetKey, BanReason] = field(default_factory=dict)
     _current: Target | None = None
     # the current target's progress, and that of targets left within resume_steps
     _pursuits: dict[TargetKey, _Pursuit] = field(default_factory=dict)
     _banned_xy: list[tuple[float, float]] = field(default_factory=list)
     _closer: set[int] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        if self.config.frontier_choice == FrontierChoice.ORACLE and self.goal_distance is None:
+            raise ValueError(
+                "the oracle-frontier planner scores frontiers by the true distance to the "
+                "goal: pass goal_distance (only an evaluation on the simulator has one)"
+            )
 
     def reset(self) -> None:
         self.blacklist.clear()
@@ -412,7 +435,7 @@ class HierarchicalPlanner:
         ]
         confident = [o for o in candidates if o.confidence >= c.sigma_obj]
         pick = self._nearest_object(confident, Mode.GOAL, ctx)
-        if pick is None and c.frontier_choice == FrontierChoice.VALUE:
+        if pick is None and c.frontier_choice != FrontierChoice.NEAREST:
             pick = self._nearest_object(
                 [o for o in candidates if o.confidence < c.sigma_obj], Mode.VERIFY, ctx
             )
@@ -457,6 +480,13 @@ class HierarchicalPlanner:
                 best, best_d = t, d
         return best
 
+    def _goal_distance(self, xy: tuple[float, float]) -> float:
+        assert self.goal_distance is not None  # checked at construction
+        d = self.goal_distance.distance_m(xy)
+        # a frontier the truth has no way on from (seen through a window, or misplaced by
+        # the map) ranks after every one that has, but stays a candidate
+        return d if math.isfinite(d) else _NO_WAY_M
+
     def _near_ban(self, xy: tuple[float, float], bans: list[tuple[float, float]]) -> bool:
         """Whether xy lies within ban_radius_m of one of the banned positions."""
         return any(math.dist(xy, b) < self.config.ban_radius_m for b in bans)
@@ -494,6 +524,8 @@ class HierarchicalPlanner:
             f = Frontier(cells, target, ctx.grids.to_world(*target))  # type: ignore[arg-type]
             if c.frontier_choice == FrontierChoice.NEAREST:
                 score = -d
+            elif c.frontier_choice == FrontierChoice.ORACLE:
+                score = -(d + self._goal_distance(f.target_xy))
             else:
                 score = frontier_value(vals, f.target_cell, prior) - c.distance_weight * d
             scored.append((score, f, key))

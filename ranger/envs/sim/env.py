@@ -71,6 +71,19 @@ class SimWorld:
         return self.navgrid.field_at(g.distance_field, x_m, y_m)
 
 
+@dataclass(frozen=True)
+class TrueGoalDistance:
+    """The geodesic distance (meters) from a world point to the nearest view point of a
+    category's objects: ground truth for the oracle-frontier bound (a GoalDistance; the
+    privileged presets' map frame is the simulator's world frame)."""
+
+    world: SimWorld
+    category: str
+
+    def distance_m(self, xy: tuple[float, float]) -> float:
+        return self.world.geodesic_to_goal(self.category, xy[0], xy[1])
+
+
 class SimView(Protocol):
     """What the simulator's semantic sensor reads: the world and the ground-truth images of
     the frame being processed (a running SimEnv's, or a tour video's being played back)."""
