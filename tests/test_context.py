@@ -715,3 +715,30 @@ def test_rgb_slam_tracks_a_video_without_actions(world: SimWorld, tour: tuple[Pa
     assert slam.stats.frames == len(est) and slam.stats.keyframes >= 3
     # a frame with no action right after the first is tracked (not taken as lost)
     assert slam.stats.lost_frames < 0.2 * len(est)
+
+
+def test_context_eval_runs_both_ways_on_the_same_episodes(tmp_path: Path) -> None:
+    """`ranger eval --context-video`'s loop on one short tour and one start. Regression: the
+    oracle-frontier preset failed there (its video navigator was built without the truth)."""
+    from ranger.eval.context import ContextEvalConfig, run_context_eval
+    from ranger.eval.runner import EvalConfig
+
+    cfg = ContextEvalConfig(
+        EvalConfig(
+            "privileged-oracle-frontier",
+            scenes=1,
+            episodes_per_scene=1,
+            max_steps=25,
+            width=160,
+            height=120,
+        ),
+        tmp_path / "videos",
+        tour=replace(TOUR, min_duration_s=8.0, max_duration_s=12.0),
+    )
+    without, with_video = run_context_eval(cfg)
+    a, b = without["records"], with_video["records"]
+    assert isinstance(a, list) and isinstance(b, list) and len(a) == len(b) == 1
+    assert a[0]["episode_id"] == b[0]["episode_id"] and a[0]["geodesic_distance_m"] >= 1.0
+    ctx = with_video["context"]
+    assert isinstance(ctx, dict) and ctx["videos"] == 1 and ctx["frames_read"] > 50
+    assert len(list((tmp_path / "videos").glob("*.mp4"))) == 1

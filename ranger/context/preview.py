@@ -140,8 +140,14 @@ def build_prior(
                         "video does not have; use an RGB preset (or pass the video's geometry)"
                     )
                 geo = navigator.geometry.for_video(intr, h, math.radians(pitch_deg))
+            # the video's navigator only maps; it shares the planner's parts all the same
             nav = Navigator.with_perception(
-                _VideoCamera(intr, h), geo, perception, navigator.config, intr
+                _VideoCamera(intr, h),
+                geo,
+                perception,
+                navigator.config,
+                intr,
+                goal_distance=navigator.planner.goal_distance,
             )
         est = nav.ingest(frame)
         if est.tracking_ok and est.point_map is None:
