@@ -126,6 +126,10 @@ def test_one_episode_per_preset(
         with pytest.raises(ValueError, match="evaluation bound"):
             build_sim_navigator(preset, env, text)
     nav = build_sim_navigator(preset, env, text, goal_category="bed")
+    if preset.needs_ground_truth:
+        # regression: the dry run deep-copies the planner, and with it the truth's world
+        assert nav.preview("bed").mode in ("explore", "goal", "verify")
+        nav.reset()
     events = []
     nav.subscribe(events.append)
     rgb = preset.geometry == GeometryKind.RGB
