@@ -337,6 +337,8 @@ def demo(
             f"of {', '.join(OBJECTNAV_CATEGORIES)}; got {query!r}"
         )
     world = _world(seed, rooms, None)
+    if nav_preset.needs_ground_truth and not world.goal(category).view_points.any():
+        raise _fail(f"this scene has no reachable {query.strip()}; pick another --query or --seed")
     sc = world.scene
     typer.echo(
         f"scene {sc.name}: {len(sc.rooms)} rooms ({', '.join(r.type.value for r in sc.rooms)}), {len(sc.triangles)} triangles"
@@ -365,16 +367,13 @@ def demo(
     else:
         env.reset()
         typer.echo(f"\nfind {query!r} from a random start")
-    try:
-        nav = build_sim_navigator(
-            nav_preset,
-            env,
-            MiniLMTextEncoder(),
-            seed=seed,
-            goal_category=category if category in OBJECTNAV_CATEGORIES else None,
-        )
-    except ValueError as err:
-        raise _fail(str(err)) from None
+    nav = build_sim_navigator(
+        nav_preset,
+        env,
+        MiniLMTextEncoder(),
+        seed=seed,
+        goal_category=category if category in OBJECTNAV_CATEGORIES else None,
+    )
 
     def show(ev: StepEvent) -> None:
         if ev.step % 20 == 0 or ev.action is Action.STOP:
@@ -421,7 +420,7 @@ def eval_cmd(
     preset: Annotated[
         str,
         typer.Option(
-            help="Preset: privileged, privileged-nearest-frontier, random, rgb, rgb-nearest-frontier, rgb-dead-reckoning, paper, paper-rgb."
+            help="Preset: privileged, privileged-nearest-frontier, privileged-oracle-frontier (an upper bound), random, rgb, rgb-nearest-frontier, rgb-no-floor-scan, rgb-dead-reckoning, paper, paper-rgb."
         ),
     ] = "privileged",
     scenes: Annotated[int, typer.Option(help="Scenes (seeds seed .. seed + scenes - 1).")] = 10,

@@ -251,7 +251,8 @@ class Navigator:
 
     Maps persist across calls until reset(); each find / go_to runs until success, give-up,
     the step limit or cancel(). goal_distance: ground truth for the oracle-frontier bound
-    (an evaluation episode's one goal; required by planner.frontier_choice ORACLE only).
+    (required by planner.frontier_choice ORACLE only). It is the truth of one goal, that of
+    an evaluation episode: find() with another query would be guided to the wrong place.
     """
 
     def __init__(

@@ -300,11 +300,11 @@ def build_sim_navigator(
     a preset that needs ground truth (the oracle frontier) must be given."""
     goal_distance = None
     if preset.needs_ground_truth:
-        if goal_category is None or not env.world.scene.objects_of(goal_category):
+        if goal_category is None or not env.world.goal(goal_category).view_points.any():
             raise ValueError(
                 f"preset {preset.name!r} is an evaluation bound that reads the true distance "
-                "to the goal: it needs one of the scene's object categories as the goal "
-                f"(got {goal_category!r}); run it through `ranger eval`"
+                "to the goal: it needs a category with a reachable object in this scene as "
+                f"the goal (got {goal_category!r}), as `ranger eval`'s episodes have"
             )
         goal_distance = TrueGoalDistance(env.world, goal_category)
     geometry: GeometryBackend

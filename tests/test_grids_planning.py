@@ -767,6 +767,14 @@ class _GoalAt:
         return math.dist(self.xy, xy)
 
 
+@dataclass(frozen=True)
+class _NoWayWest(_GoalAt):
+    """No way on from the west half (inf), else the straight line."""
+
+    def distance_m(self, xy: tuple[float, float]) -> float:
+        return math.inf if xy[0] < 0 else super().distance_m(xy)
+
+
 def test_oracle_frontier_heads_for_the_goal_not_the_nearest_door() -> None:
     g = _grids(8.0)
     _room(g, door=True)
@@ -788,7 +796,11 @@ def test_oracle_frontier_heads_for_the_goal_not_the_nearest_door() -> None:
     # the goal lies 3 m east: through the east door the way is shorter overall
     assert pick(FrontierChoice.ORACLE, _GoalAt((4.5, 0.0))).xy[0] > 1.0
     assert pick(FrontierChoice.ORACLE, _GoalAt((-4.5, 0.0))).xy[0] < -1.0
-    # no way on from either: both count alike, and the nearer door wins
-    assert pick(FrontierChoice.ORACLE, _GoalAt((math.inf, 0.0))).xy[0] < -1.0
+    # no true way on from the near door (a gap the map has wrong): the far one, with a way
+    no_way_west = _NoWayWest((-4.5, 0.0))
+    assert pick(FrontierChoice.ORACLE, no_way_west).xy[0] > 1.0
+    # no way from either: the nearer door, with a finite score (it goes out in step events)
+    t = pick(FrontierChoice.ORACLE, _GoalAt((math.inf, 0.0)))
+    assert t.xy[0] < -1.0 and math.isfinite(t.value)
     with pytest.raises(ValueError, match="goal_distance"):
         HierarchicalPlanner(PlannerConfig(frontier_choice=FrontierChoice.ORACLE))

@@ -123,8 +123,9 @@ def test_one_episode_per_preset(
     env = SimEnv(world, seed=0)
     env.reset(easy_start(world, "bed"))
     if preset.needs_ground_truth:
-        with pytest.raises(ValueError, match="evaluation bound"):
-            build_sim_navigator(preset, env, text)
+        for absent in (None, "unicorn"):  # no goal, or none in the scene: no truth to read
+            with pytest.raises(ValueError, match="evaluation bound"):
+                build_sim_navigator(preset, env, text, goal_category=absent)
     nav = build_sim_navigator(preset, env, text, goal_category="bed")
     if preset.needs_ground_truth:
         # regression: the dry run deep-copies the planner, and with it the truth's world

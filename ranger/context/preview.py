@@ -140,7 +140,8 @@ def build_prior(
                         "video does not have; use an RGB preset (or pass the video's geometry)"
                     )
                 geo = navigator.geometry.for_video(intr, h, math.radians(pitch_deg))
-            # the video's navigator only maps; it shares the planner's parts all the same
+            # the video's navigator only maps, but it is built from the robot's config, and an
+            # oracle planner refuses to be built without its truth
             nav = Navigator.with_perception(
                 _VideoCamera(intr, h),
                 geo,

@@ -17,6 +17,7 @@ geodesic): how much any value map could gain over nearest-frontier on an episode
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -74,8 +75,9 @@ _RETRIABLE = frozenset({BanReason.NO_PROGRESS, BanReason.OVER_BUDGET, BanReason.
 #: a frontier with a cell this close (meters) to the current exploration target's position
 #: is that target (its cells drift as the map grows)
 _SAME_FRONTIER_M = 1.0
-#: meters the oracle counts for a frontier with no true way on to the goal
-_NO_WAY_M = 100.0
+#: meters the oracle counts for a frontier with no true way on to the goal (beyond any way
+#: in a building, so such frontiers rank after every one that has a way)
+_NO_WAY_M = 1e6
 
 
 class Mode(StrEnum):
@@ -319,6 +321,17 @@ class HierarchicalPlanner:
                 "the oracle-frontier planner scores frontiers by the true distance to the "
                 "goal: pass goal_distance (only an evaluation on the simulator has one)"
             )
+
+    def __deepcopy__(self, memo: dict[int, object]) -> HierarchicalPlanner:
+        # a dry run copies the planner's memory; the truth is read-only and shared (a
+        # simulator's world, with its ray-casting scene, cannot be copied)
+        if self.goal_distance is not None:
+            memo[id(self.goal_distance)] = self.goal_distance
+        new = copy.copy(self)
+        memo[id(self)] = new
+        for k, v in vars(self).items():
+            setattr(new, k, copy.deepcopy(v, memo))
+        return new
 
     def reset(self) -> None:
         self.blacklist.clear()

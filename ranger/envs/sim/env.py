@@ -83,11 +83,6 @@ class TrueGoalDistance:
     def distance_m(self, xy: tuple[float, float]) -> float:
         return self.world.geodesic_to_goal(self.category, xy[0], xy[1])
 
-    def __deepcopy__(self, memo: dict[int, object]) -> TrueGoalDistance:
-        # the truth is read-only, and a planner's dry run deep-copies the planner: the
-        # world's ray-casting scene cannot be copied
-        return self
-
 
 class SimView(Protocol):
     """What the simulator's semantic sensor reads: the world and the ground-truth images of
