@@ -180,3 +180,25 @@ def test_the_closing_steps_turn_to_a_foot_seen_aside() -> None:
             yaw = math.atan2(foot_xy[1], foot_xy[0])
             facing = Pose2D(0.0, 0.0, yaw)
             assert arrival.act(facing, t, 3, planner, objects, g, feet) == Action.MOVE_FORWARD
+
+
+def test_the_turns_back_between_looks_count_as_looks() -> None:
+    """Regression (seed-107-0-004, `rgb`): each look turns 30 degrees, beyond the 25 degree
+    facing tolerance, so every other step turned back to face the object, uncounted. The
+    looks took twice verify_looks steps, and the planner's stall rule ended them first."""
+    g, planner = _grids(), HierarchicalPlanner()
+    plant = MappedObject(0, _cube(1.0, 0.0, z_m=0.8), np.ones(4), 0.9, Counter(plant=2), 2)
+    objects, oid = _map_with(plant, video=True)
+    arrival = Arrival(GroundContactConfig(), verify_looks=5, tau_obs=4, radius_m=0.18)
+    t = _target(g, Mode.VERIFY, (1.0, 0.0), oid)
+    yaw, turn = 0.0, {Action.TURN_LEFT: math.radians(30), Action.TURN_RIGHT: -math.radians(30)}
+    actions = []
+    for step in range(20):
+        a = arrival.act(Pose2D(0.0, 0.0, yaw), t, step, planner, objects, g, [])
+        actions.append(a)
+        if a is None:
+            break
+        yaw += turn[a]
+    # the looks and the turns back alike: verify_looks + 1 steps, then given up
+    assert len(actions) == 7 and actions[-1] is None
+    assert planner.blacklist[t.key] == BanReason.NOT_CONFIRMED

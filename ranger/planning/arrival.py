@@ -69,6 +69,11 @@ class Arrival:
         # closing in on the target's foot faces the foot, which may lie off its mapped centre
         closing = target.key == self._close_key and self._closing_steps > 0
         if turn is not None and not closing:
+            if target.mode == Mode.VERIFY and target.key == self._look_key:
+                # a turn back to face it between the looks is a look too: each look's 30
+                # degree turn falls outside the 25 degree tolerance, so every other step
+                # faced it again, uncounted, and the looks took twice verify_looks steps
+                self._looks += 1
             return turn
         o = objects.get(target.object_id) if target.object_id is not None else None
         if self.contact.enabled and o is not None and target.mode in (Mode.GOAL, Mode.NAVIGATE):
