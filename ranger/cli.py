@@ -331,14 +331,16 @@ def demo(
     except ValueError as err:
         raise _fail(str(err)) from None
     category = query.strip().replace(" ", "_")
-    if nav_preset.needs_ground_truth and category not in OBJECTNAV_CATEGORIES:
+    world = _world(seed, rooms, None)
+    # a goal category with a reachable object: the start comes from an episode of it, and
+    # it is the truth the oracle preset reads
+    episode_goal = category in OBJECTNAV_CATEGORIES and bool(world.goal(category).view_points.any())
+    if nav_preset.needs_ground_truth and not episode_goal:
         raise _fail(
             f"preset {preset!r} reads the true distance to the goal, so the query must be one "
-            f"of {', '.join(OBJECTNAV_CATEGORIES)}; got {query!r}"
+            f"of {', '.join(OBJECTNAV_CATEGORIES)} with a reachable object in this scene; "
+            f"got {query!r}"
         )
-    world = _world(seed, rooms, None)
-    if nav_preset.needs_ground_truth and not world.goal(category).view_points.any():
-        raise _fail(f"this scene has no reachable {query.strip()}; pick another --query or --seed")
     sc = world.scene
     typer.echo(
         f"scene {sc.name}: {len(sc.rooms)} rooms ({', '.join(r.type.value for r in sc.rooms)}), {len(sc.triangles)} triangles"
@@ -354,7 +356,7 @@ def demo(
     typer.echo(_object_table(world))
 
     env = SimEnv(world, seed=seed)
-    if category in OBJECTNAV_CATEGORIES and world.goal(category).view_points.any():
+    if episode_goal:
         ep = generate_episodes(
             world, SceneRef(seed=seed, num_rooms=rooms), 1, seed, categories=(category,)
         )[0]
@@ -372,7 +374,7 @@ def demo(
         env,
         MiniLMTextEncoder(),
         seed=seed,
-        goal_category=category if category in OBJECTNAV_CATEGORIES else None,
+        goal_category=category if episode_goal else None,
     )
 
     def show(ev: StepEvent) -> None:
