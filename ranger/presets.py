@@ -156,7 +156,8 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
         ),
         # views of one object placed up to ~0.3 m apart (depth and pose error) are one object
         objects=replace(nav.objects, overlap_voxel_m=0.25),
-        contact=replace(nav.contact, enabled=True),
+        # beyond 2.5 m a contact seen on the floor places an object better than depth does
+        contact=replace(nav.contact, enabled=True, place_beyond_m=2.5 if floor_scan else None),
         floor_scan=replace(nav.floor_scan, enabled=floor_scan),
     )
 

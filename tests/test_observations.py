@@ -105,3 +105,26 @@ def test_a_foot_is_kept_only_where_the_floor_is_seen_below_the_mask() -> None:
         (obs,) = lift(_FRAME, [_CHAIR], pm, _T, floor_z_m=0.0, floor_px=floor_px)
         assert (obs.foot_xy_m is not None) == kept
         assert obs.contact_range_m is None and np.allclose(obs.points_world[:, 0], 2.0, atol=1e-4)
+
+
+def test_a_contact_seen_far_off_places_the_object_instead_of_depth() -> None:
+    """Far off, monocular depth misplaces objects more than their floor contact does
+    (GroundContactConfig.place_beyond_m): beyond that range a mask with floor below it is
+    placed by its contact, nearer by depth, and without floor seen below by depth."""
+    depth = np.full((48, 64), 3.0, dtype=np.float32)  # depth puts the chair 1 m too far
+    pm = _point_map(depth, confidence=5.0)
+    floor = np.zeros((48, 64), dtype=bool)
+    floor[38:, :] = True
+
+    def lift(beyond: float | None, floor_px: np.ndarray | None) -> np.ndarray:
+        cfg = GroundContactConfig(enabled=True, place_beyond_m=beyond)
+        (obs,) = DetectionLifter(_BoxSegmenter(), _UnitEmbedder(), _CAM, cfg, 0.2).lift(
+            _FRAME, [_CHAIR], pm, _T, floor_z_m=0.0, floor_px=floor_px
+        )
+        assert (obs.contact_range_m is not None) == (beyond == 1.5 and floor_px is not None)
+        return obs.points_world[:, 0]
+
+    assert np.allclose(lift(1.5, floor), 2.0, atol=0.05)  # the contact, 2 m ahead
+    assert np.allclose(lift(2.5, floor), 3.0, atol=1e-4)  # nearer than 2.5 m: depth
+    assert np.allclose(lift(None, floor), 3.0, atol=1e-4)
+    assert np.allclose(lift(1.5, None), 3.0, atol=1e-4)  # no floor seen: no contact to trust

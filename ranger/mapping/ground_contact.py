@@ -60,7 +60,14 @@ class GroundContactConfig:
     its lowest row's columns, within floor_below_frac of the image height) whose depth
     median is under depth_contact_ratio of its contact's depth is placed by the contact
     (the depth matched something else: overhangs such as a table top reach nowhere near
-    a third of the way in)."""
+    a third of the way in); place_beyond_m: a mask with floor below it whose contact lies
+    farther than this (horizontal meters) is placed by the contact even where depth has
+    points (None: depth first at any range). Monocular depth's error grows with the square
+    of the range, the contact's with the range: over 137 depth and 54 contact placements of
+    goal objects in ten held-out `rgb` episodes (contacts where depth had too little or was
+    contradicted), the depth ones 2.5-3.5 m away had 63% of their points within 0.1 m of
+    the object (in 24% a tenth of the points lay more than 0.5 m off), beyond 4.5 m 38%
+    (79%), and the contact ones 74-98% at every range (0-11%)."""
 
     enabled: bool = False
     min_range_m: float = 0.3
@@ -77,6 +84,7 @@ class GroundContactConfig:
     own_foot_bearing_rad: float = math.radians(45.0)
     depth_contact_ratio: float = 0.65
     floor_below_frac: float = 0.02
+    place_beyond_m: float | None = None
 
 
 @dataclass(frozen=True)

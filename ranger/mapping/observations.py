@@ -69,7 +69,8 @@ class DetectionLifter:
         (frame may be smaller than the camera image: masks are resampled); floor_z_m: the
         floor's height (None: no floor stand-ins); floor_px: the frame's floor mask (a
         contact counts only where the floor is seen just below the mask, for the depth
-        check and for the foot kept with the observation)."""
+        check, for the foot kept with the observation and for the placement by a far
+        contact, GroundContactConfig.place_beyond_m)."""
         contact = self.contact
         floor = floor_z_m if contact.enabled else None
         if not dets or (point_map is None and floor is None):
@@ -98,10 +99,22 @@ class DetectionLifter:
                     # window-matched depth bleeds across object edges: keep the object's layer
                     med = float(np.median(z[ms]))
                     ms &= np.abs(z - med) <= max(0.25, band * med)
-                if ms.sum() >= 3 and not (
-                    foot is not None
-                    and depth_contradicts_contact(
-                        float(np.median(z[ms])), foot, m, floor_px, contact
+                # far off, a contact seen on the floor places it better than depth does
+                far = (
+                    contact.place_beyond_m is not None
+                    and floor_px is not None
+                    and foot_xy is not None
+                    and foot is not None
+                    and foot.range_m > contact.place_beyond_m
+                )
+                if (
+                    ms.sum() >= 3
+                    and not far
+                    and not (
+                        foot is not None
+                        and depth_contradicts_contact(
+                            float(np.median(z[ms])), foot, m, floor_px, contact
+                        )
                     )
                 ):
                     pts = point_map.world_points(T_world_cam, ms)
