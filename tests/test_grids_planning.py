@@ -804,3 +804,40 @@ def test_oracle_frontier_heads_for_the_goal_not_the_nearest_door() -> None:
     assert t.xy[0] < -1.0 and math.isfinite(t.value)
     with pytest.raises(ValueError, match="goal_distance"):
         HierarchicalPlanner(PlannerConfig(frontier_choice=FrontierChoice.ORACLE))
+
+
+def test_an_arrival_refused_short_of_the_foot_approaches_the_foot() -> None:
+    """Regression (seed-1-0-000, seed-103-0-003, `rgb`): depth that bled in front of an
+    object put its points, and the closer target, at the robot's feet, while the foot seen
+    1.1-1.8 m off was out of the success range and the way to it blocked (a coffee table
+    in front of a sofa). The object is then approached by its foot, round what is in the
+    way; with no cell near the foot reachable, by its points as before."""
+    g = _grids()
+    _room(g)
+    pts = np.array([[0.3, 0.0, 0.4], [0.3, 0.05, 0.4]])  # the bled points, near the robot
+    goal = _object(pts, np.array([1.0, 0.0], np.float32), 0.9, oid=3)
+    planner = HierarchicalPlanner(PlannerConfig(approach_m=0.8, approach_closer_m=0.6))
+    r, c0 = g.to_cell(0.8, 0.0)
+    g.obstacle_hits[r - 10 : r + 10, c0] = 5  # a wall across the straight way to the foot
+    g.version += 1
+
+    def target() -> tuple[Target, float]:
+        ctx = _ctx(g, [goal])
+        t = planner.select(ctx)
+        assert t is not None and t.mode == Mode.GOAL and t.object_id == 3
+        return t, float(ctx.reach[t.goal_mask].min())
+
+    (_, here), foot = target(), (1.3, 0.0)
+    assert here == 0.0  # arrived by the map
+    assert planner.approach_foot(3, foot) and not planner.approach_foot(3, foot)
+    t, way = target()
+    assert t.xy == foot and way > 1.0  # round the wall
+    cells = np.argwhere(t.goal_mask)
+    assert max(math.dist(g.to_world(r, c), foot) for r, c in cells) <= 0.6 + 0.05
+    # a foot out of reach (outside the room): the points' target again
+    planner.reset()
+    assert planner.approach_foot(3, (2.5, 2.5))
+    t, way = target()
+    assert t.xy != (2.5, 2.5) and way == 0.0
+    # without a closer distance there is no foot approach either
+    assert not HierarchicalPlanner(PlannerConfig()).approach_foot(3, foot)
