@@ -17,7 +17,6 @@ from ranger.planning.high_level import (
     BanReason,
     HierarchicalPlanner,
     Mode,
-    PlannerConfig,
     Target,
     frontier_key,
     object_key,
@@ -203,42 +202,3 @@ def test_the_turns_back_between_looks_count_as_looks() -> None:
     # the looks and the turns back alike: verify_looks + 1 steps, then given up
     assert len(actions) == 7 and actions[-1] is None
     assert planner.blacklist[t.key] == BanReason.NOT_CONFIRMED
-
-
-def test_a_goal_whose_foot_is_out_of_reach_ahead_is_approached_by_the_foot() -> None:
-    """Regression (seed-1-0-000, `rgb`): the chair's foot was seen 1.1-1.8 m off, beyond the
-    success range, the steps toward it were refused (something in the way), and after the
-    closer approach had been tried the robot stopped there, 1.15 m from the chair. Now the
-    planner approaches the foot instead, once, before the robot stops."""
-    contact = GroundContactConfig(enabled=True, max_close_rounds=1, forward_step_m=0.25)
-    sofa = MappedObject(0, _cube(1.0, 0.0), np.ones(4), 0.9, Counter(sofa=3), 3)
-    level, down = Pose2D(0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0, pitch_rad=-0.5)
-    feet = [SeenFoot(0, "sofa", (1.6, 0.0), step=3)]
-    g = _grids()
-    r, c = g.to_cell(0.35, 0.0)  # in the way of the first step, off the sofa's points
-    g.obstacle_hits[r, c] = 5
-    g._grow(r, c, r, c)
-    objects, oid = _map_with(sofa)
-    planner = HierarchicalPlanner(PlannerConfig(approach_closer_m=0.6))
-    arrival = Arrival(contact, verify_looks=16, tau_obs=4, radius_m=0.18)
-    t = _target(g, Mode.GOAL, (1.0, 0.0), oid)
-
-    def arrive() -> list[Action | None]:
-        acts = [arrival.act(level, t, 0, planner, objects, g, feet)]
-        acts.append(arrival.act(down, t, 1, planner, objects, g, feet))
-        acts.append(arrival.act(level, t, 2, planner, objects, g, feet))
-        return acts
-
-    # look down, the foot is 1.6 m off: level the camera, the step is refused: done here
-    assert arrive() == [Action.LOOK_DOWN, Action.LOOK_UP, None]  # then closer by the map
-    assert arrive() == [Action.LOOK_DOWN, Action.LOOK_UP, None]  # then by the foot
-    assert planner.approach_distance_m(oid) == 0.6 and not planner.approach_foot(oid, (0, 0))
-    # at the foot's target, still refused: stop (the tries are spent)
-    assert arrive() == [Action.LOOK_DOWN, Action.LOOK_UP, Action.STOP]
-    # a target to navigate to (go_to) is not approached by its foot
-    planner, arrival = (
-        HierarchicalPlanner(PlannerConfig(approach_closer_m=0.6)),
-        Arrival(contact, verify_looks=16, tau_obs=4, radius_m=0.18),
-    )
-    t = _target(g, Mode.NAVIGATE, (1.0, 0.0), oid)
-    assert arrive()[-1] is None and arrive()[-1] == Action.STOP

@@ -44,8 +44,6 @@ class Arrival:
         self._close_key: TargetKey | None = None
         self._close_rounds = 0
         self._close_confirmed = False  # the latest look saw the target's foot in range
-        # the latest foot seen out of range: (object id, world x, y in meters)
-        self._far_foot: tuple[int, tuple[float, float]] | None = None
         self._look_key: TargetKey | None = None  # the target the verification looks are for
         self._looks = 0
 
@@ -84,16 +82,6 @@ class Arrival:
                 return action
             if not self._close_confirmed and planner.approach_closer(o.id):
                 self._close_key = None  # the closer arrival gets its own looks
-                return None
-            far = self._far_foot[1] if self._far_foot and self._far_foot[0] == o.id else None
-            if (
-                not self._close_confirmed
-                and target.mode == Mode.GOAL
-                and far is not None
-                and planner.approach_foot(o.id, far)
-            ):
-                # closer by the map did not do: the foot, seen out of range, is the target
-                self._close_key = None
                 return None
         if target.mode == Mode.NAVIGATE or (
             target.mode == Mode.GOAL and (o is None or not o.unverified)
@@ -166,7 +154,6 @@ class Arrival:
         range_m = math.hypot(foot.xy_m[0] - pose.x_m, foot.xy_m[1] - pose.y_m)
         self._close_confirmed = range_m <= c.close_in_m
         if range_m > c.close_in_m:
-            self._far_foot = (o.id, foot.xy_m)
             self._closing_steps = math.ceil((range_m - c.close_in_m) / c.forward_step_m)
             self._closing_xy = foot.xy_m
             return Action.LOOK_UP

@@ -260,28 +260,6 @@ def object_target(
     )
 
 
-def foot_target(
-    grids: OccupancyGrids,
-    o: MappedObject,
-    foot_xy: tuple[float, float],
-    approach_m: float,
-    standable: np.ndarray | None = None,
-    own_margin_m: float = 0.1,
-) -> Target:
-    """Approach an object by where its foot was seen (world x, y in meters): the cells
-    within approach_m of it that see it (see approach_mask), facing it."""
-    foot = np.array([[foot_xy[0], foot_xy[1], 0.0]])
-    return Target(
-        Mode.GOAL,
-        object_key(o.id),
-        approach_mask(grids, foot, approach_m, standable, own_margin_m),
-        foot_xy,
-        o.id,
-        float(o.confidence),
-        f"{o.label} #{o.id}",
-    )
-
-
 def disk_mask(grids: OccupancyGrids, xy: tuple[float, float], radius_m: float) -> np.ndarray:
     m = np.zeros(grids.shape, dtype=np.uint8)
     r, c = grids.to_cell(*xy)
@@ -336,7 +314,6 @@ class HierarchicalPlanner:
     _pursuits: dict[TargetKey, _Pursuit] = field(default_factory=dict)
     _banned_xy: list[tuple[float, float]] = field(default_factory=list)
     _closer: set[int] = field(default_factory=set)
-    _feet: dict[int, tuple[float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.config.frontier_choice == FrontierChoice.ORACLE and self.goal_distance is None:
@@ -360,7 +337,6 @@ class HierarchicalPlanner:
         self.blacklist.clear()
         self._banned_xy.clear()
         self._closer.clear()
-        self._feet.clear()
         self._current = None
         self._pursuits.clear()
 
@@ -414,19 +390,6 @@ class HierarchicalPlanner:
         self._closer.add(object_id)
         return True
 
-    def approach_foot(self, object_id: int, foot_xy: tuple[float, float]) -> bool:
-        """From now on approach this object's foot (world x, y in meters) to
-        approach_closer_m, round what is in the way: closer by the map already, the robot
-        saw the foot out of range and could not step toward it (something between, or
-        depth that bled in front of the object put its points, and the target, at the
-        robot's feet). Used while the object is found as a goal; where no cell near the
-        foot is reachable the object is approached as before. False when there is no
-        closer distance or the object has a foot to approach already."""
-        if self.config.approach_closer_m is None or object_id in self._feet:
-            return False
-        self._feet[object_id] = foot_xy
-        return True
-
     def approach_distance_m(self, object_id: int) -> float:
         """How near to approach an object's points (m): approach_closer_m once its arrival
         went unconfirmed (approach_closer), else approach_m."""
@@ -444,19 +407,6 @@ class HierarchicalPlanner:
         return object_target(grids, o, mode, approach, standable, self.config.own_margin_m)
 
     def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
-        foot = self._feet.get(o.id)
-        if foot is not None and mode == Mode.GOAL and self.config.approach_closer_m is not None:
-            t = foot_target(
-                ctx.grids,
-                o,
-                foot,
-                self.config.approach_closer_m,
-                ctx.reachable,
-                self.config.own_margin_m,
-            )
-            d = ctx.reach[t.goal_mask]
-            if d.size > 0 and np.isfinite(d).any():
-                return t
         t = self.target_for(ctx.grids, o, mode, ctx.reachable)
         d = ctx.reach[t.goal_mask]
         if d.size == 0 or not np.isfinite(d).any():
