@@ -334,7 +334,7 @@ def demo(
     world = _world(seed, rooms, None)
     # a goal category with a reachable object: the start comes from an episode of it, and
     # it is the truth the oracle preset reads
-    episode_goal = category in OBJECTNAV_CATEGORIES and bool(world.goal(category).view_points.any())
+    episode_goal = category in OBJECTNAV_CATEGORIES and world.goal(category).present
     if nav_preset.needs_ground_truth and not episode_goal:
         raise _fail(
             f"preset {preset!r} reads the true distance to the goal, so the query must be one "

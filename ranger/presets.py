@@ -301,7 +301,7 @@ def build_sim_navigator(
     a preset that needs ground truth (the oracle frontier) must be given."""
     goal_distance = None
     if preset.needs_ground_truth:
-        if goal_category is None or not env.world.goal(goal_category).view_points.any():
+        if goal_category is None or not env.world.goal(goal_category).present:
             raise ValueError(
                 f"preset {preset.name!r} is an evaluation bound that reads the true distance "
                 "to the goal: it needs a category with a reachable object in this scene as "

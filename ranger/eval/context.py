@@ -97,7 +97,7 @@ def contextual_episodes(
     cand = np.flatnonzero((d >= lo) & (d <= hi))
     if len(cand) == 0:
         cand = np.argsort(d)[:20]
-    present = [c for c in OBJECTNAV_CATEGORIES if world.goal(c).view_points.any()]
+    present = [c for c in OBJECTNAV_CATEGORIES if world.goal(c).present]
     order = [present[int(i)] for i in rng.permutation(len(present))]
     out: list[Episode] = []
     tries = 0

@@ -29,6 +29,12 @@ class CategoryGoal:
     view_points: np.ndarray
     distance_field: np.ndarray
 
+    @property
+    def present(self) -> bool:
+        """Whether some instance is seen from a navigable cell (so an episode can have it
+        as its goal)."""
+        return bool(self.view_points.any())
+
 
 class SimWorld:
     """Scene + renderer + navigation grid, shared by environments and evaluation."""

@@ -52,7 +52,7 @@ def generate_episodes(
     """Episodes with starts drawn uniformly over navigable cells from which the goal is
     reachable and at least min_geodesic_m away; categories cycle over those present."""
     rng = np.random.default_rng([seed, 0x45504953])
-    present = [c for c in categories if world.goal(c).view_points.any()]
+    present = [c for c in categories if world.goal(c).present]
     if not present:
         raise ValueError(
             f"scene {world.scene.name} has no reachable object of {', '.join(categories)}"
