@@ -159,6 +159,9 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
         # beyond 2.5 m a contact seen on the floor places an object better than depth does
         contact=replace(nav.contact, enabled=True, place_beyond_m=2.5 if floor_scan else None),
         floor_scan=replace(nav.floor_scan, enabled=floor_scan),
+        # paths keep off the obstacles where they can: a monocular map's walls are a few
+        # centimetres off, and the shortest path hugs the inflated ones (bumps)
+        local=replace(nav.local, clearance_ramp_m=0.15, clearance_min_speed=0.5),
     )
 
 

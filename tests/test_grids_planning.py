@@ -17,7 +17,7 @@ from ranger.mapping.object_map import MappedObject
 from ranger.mapping.value_map import ValueMap
 from ranger.memory.keyframes import Keyframe, KeyframeMemory, MemoryConfig, point_strips
 from ranger.perception.base import strip_edges
-from ranger.planning.fmm import FMMPlanner, Pose2D, line_free
+from ranger.planning.fmm import FMMPlanner, LocalPlannerConfig, Pose2D, descend, line_free
 from ranger.planning.high_level import (
     BanReason,
     FrontierChoice,
@@ -804,3 +804,59 @@ def test_oracle_frontier_heads_for_the_goal_not_the_nearest_door() -> None:
     assert t.xy[0] < -1.0 and math.isfinite(t.value)
     with pytest.raises(ValueError, match="goal_distance"):
         HierarchicalPlanner(PlannerConfig(frontier_choice=FrontierChoice.ORACLE))
+
+
+def test_paths_keep_off_walls_with_the_clearance_ramp() -> None:
+    """The shortest path round a wall's end hugs the inflated wall (0.21 m from it), where a
+    few centimetres of map or actuation error is a bump; with clearance_ramp_m it passes
+    wider, while the travel distance the planners compare stays the metric one."""
+    g = _grids()
+    _room(g)
+    _wall(g, 0.0, -1.5, 0.3)
+    pose = Pose2D(-0.8, -0.8, math.pi / 2)
+    goal = disk_mask(g, (0.8, -0.8), 0.1)
+    clear = g.clearance_m()
+
+    def path_clearance(planner: FMMPlanner) -> tuple[float, float]:
+        reach = planner.reach_field(g, pose)
+        plan = planner.plan(g, goal, pose, reach)
+        assert plan.action == Action.MOVE_FORWARD
+        cand = np.flatnonzero((goal & np.isfinite(reach)).ravel())
+        end = divmod(int(cand[np.argmin(reach.ravel()[cand])]), g.shape[1])
+        path = descend(planner.path_field(g, pose, reach, plan.distance_m), end)
+        assert path[-1] == g.to_cell(pose.x_m, pose.y_m)
+        return min(float(clear[p]) for p in path), plan.distance_m
+
+    tight, d0 = path_clearance(FMMPlanner())
+    wide, d1 = path_clearance(
+        FMMPlanner(LocalPlannerConfig(clearance_ramp_m=0.2, clearance_min_speed=0.25))
+    )
+    assert tight < 0.23
+    assert wide > 0.3
+    assert d1 == d0
+
+
+def test_a_doorway_narrower_than_the_ramp_stays_passable() -> None:
+    """Everywhere in a 0.6 m doorway is slower than open floor; the way through it is
+    still taken (speed never reaches 0 inside the inflation's clearance)."""
+    g = _grids()
+    _room(g)
+    r0, c = g.to_cell(0.0, -1.5)
+    r1, _ = g.to_cell(0.0, 1.5)
+    rd0, _ = g.to_cell(0.0, -0.3)
+    rd1, _ = g.to_cell(0.0, 0.3)
+    g.obstacle_hits[r0:rd0, c] = 5
+    g.obstacle_hits[rd1 + 1 : r1 + 1, c] = 5
+    g.version += 1
+    planner = FMMPlanner(LocalPlannerConfig(clearance_ramp_m=0.2, clearance_min_speed=0.25))
+    pose = Pose2D(-0.8, 0.0, 0.0)
+    plan = planner.plan(g, disk_mask(g, (0.8, 0.0), 0.1), pose)
+    assert plan.action == Action.MOVE_FORWARD
+    assert plan.subgoal_xy is not None and plan.subgoal_xy[0] > pose.x_m + 0.2
+
+
+def test_clearance_ramp_settings_are_checked() -> None:
+    with pytest.raises(ValueError, match="clearance_min_speed"):
+        LocalPlannerConfig(clearance_ramp_m=0.15, clearance_min_speed=0.0)
+    with pytest.raises(ValueError, match="clearance_ramp_m"):
+        LocalPlannerConfig(clearance_ramp_m=-0.1)

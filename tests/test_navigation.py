@@ -17,6 +17,8 @@ from ranger.envs.sim.env import SimEnv, SimWorld
 from ranger.envs.sim.scene import SceneObject
 from ranger.envs.sim.views import look_at_object
 from ranger.eval.runner import EvalConfig, format_table, run_eval
+from ranger.mapping.floor_scan import FloorScan
+from ranger.mapping.grids import OccupancyGrids
 from ranger.mapping.object_map import ObjectObservation
 from ranger.navigator import ObjectSummary, StepEvent, StopReason
 from ranger.perception.models.config import ModelPerceptionConfig
@@ -463,29 +465,44 @@ def test_an_rgb_start_looks_round_level_then_tilted_down(
 
 @pytest.mark.parametrize("explore_pitch_deg", [-30.0, 0.0])
 def test_an_rgb_robot_explores_looking_down_and_levels_for_its_goal(
-    world: SimWorld, text: MiniLMTextEncoder, explore_pitch_deg: float
+    world: SimWorld,
+    text: MiniLMTextEncoder,
+    explore_pitch_deg: float,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Driving level, the floor scan sees no floor within 1.43 m, so what the robot drives
     toward is mapped only if it was seen from farther away, and pose drift or a turn
     leaves it out: most bumps came from there. The `rgb` preset explores looking down 30
     degrees (the floor from 0.47 m to the horizon) and levels for an object it goes to.
-    From this start it finds the bed in 200 steps; exploring level, it does not."""
+    (Whether one start finds its goal sooner either way turns on every detail of the
+    path; the eval's 100 episodes measure that, see docs/measurements.md, session 41.)"""
     env = SimEnv(world, seed=0)
     env.reset(AgentState(1.2, 2.2, 0.3))  # the kitchen's middle; the bed is elsewhere
     preset = tuned(get_preset("rgb"), "settings", explore_pitch_rad=math.radians(explore_pitch_deg))
     nav = build_sim_navigator(preset, env, text)
     moves: dict[str, set[int]] = {}
     truth = env.privileged
+    nearest: dict[int, list[float]] = {}  # camera pitch (degrees) -> each scan's nearest floor
+    integrate = OccupancyGrids.integrate_floor_scan
+
+    def record(self: OccupancyGrids, scan: FloorScan) -> None:
+        if scan.valid.any():
+            d = np.linalg.norm(scan.end_xy[scan.valid] - np.asarray(scan.cam_xy), axis=1)
+            pitch = round(math.degrees(truth.state.pitch_rad))
+            nearest.setdefault(pitch, []).append(float(d.min()))
+        integrate(self, scan)
+
+    monkeypatch.setattr(OccupancyGrids, "integrate_floor_scan", record)
 
     def on(e: StepEvent) -> None:
         if e.action == Action.MOVE_FORWARD:
             moves.setdefault(e.mode, set()).add(round(math.degrees(truth.state.pitch_rad)))
 
     nav.subscribe(on)
-    res = nav.find("bed", 200)
+    nav.find("bed", 300)
     assert moves["explore"] == {round(explore_pitch_deg)}
-    assert res.found == bool(explore_pitch_deg)
-    if res.found:
-        assert moves["goal"] == {0}
-    else:  # exploring level it may never get a goal to move to; any goal moves are level
-        assert moves.get("goal", {0}) == {0}
+    assert moves["goal"] == {0}  # both get to the bed's approach within 300 steps
+    # the shortest free ray of any scan: level, no floor shows nearer than 1.43 m; looking
+    # down 30 degrees (both look round so at the start) it shows from 0.47 m
+    assert min(nearest[0]) > 1.4
+    assert min(nearest[-30]) < 0.6

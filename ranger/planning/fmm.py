@@ -21,7 +21,11 @@ class LocalPlannerConfig:
     Beyond subgoal_min_m along the path the sub-goal must be in straight-line sight (no cell
     of the line within radius_m of an obstacle), so that a turn is not cut at a corner;
     closer than that a sub-goal would give the heading no direction (a point a few
-    centimetres away in a cluttered monocular map swings the robot between turns)."""
+    centimetres away in a cluttered monocular map swings the robot between turns).
+    clearance_ramp_m: when positive, the path (not the travel distances the planners
+    compare) is traced through a field whose speed falls from 1, at this much clearance
+    beyond the inflation, to clearance_min_speed at the inflation: the shortest path hugs
+    the inflated obstacles, where a few centimetres of map or actuation error is a bump."""
 
     radius_m: float = 0.18
     inflation_margin_m: float = 0.03
@@ -33,6 +37,16 @@ class LocalPlannerConfig:
     escape_radius_m: float = 0.35
     escape_clearance_m: float = 0.08
     relaxed_radius_m: float = 0.15
+    clearance_ramp_m: float = 0.0
+    clearance_min_speed: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.clearance_ramp_m < 0:
+            raise ValueError(f"clearance_ramp_m must be >= 0, got {self.clearance_ramp_m}")
+        if not 0 < self.clearance_min_speed <= 1:
+            raise ValueError(
+                f"clearance_min_speed must be in (0, 1], got {self.clearance_min_speed}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,6 +212,41 @@ class FMMPlanner:
         full[rs, cs] = vals
         return full
 
+    def path_field(
+        self, grids: OccupancyGrids, pose: Pose2D, reach: np.ndarray, goal_m: float
+    ) -> np.ndarray:
+        """The field the path to a goal goal_m away is traced down: reach itself, or with
+        clearance_ramp_m the travel time (meters at full speed) from the robot over the
+        same reachable cells, slower near obstacles."""
+        c = self.config
+        if c.clearance_ramp_m <= 0:
+            return reach
+        # the slowest way is 1 / min_speed times the shortest one's time, so no cell of
+        # the quickest path lies farther than that from the robot
+        ok = reach <= goal_m / c.clearance_min_speed + grids.config.resolution_m
+        rows, cols = np.nonzero(ok)
+        if len(rows) < 2:
+            return reach
+        rs = slice(int(rows.min()), int(rows.max()) + 1)
+        cs = slice(int(cols.min()), int(cols.max()) + 1)
+        trav = ok[rs, cs]
+        inflation = c.radius_m + c.inflation_margin_m
+        ramp = np.clip((grids.clearance_m()[rs, cs] - inflation) / c.clearance_ramp_m, 0.0, 1.0)
+        speed = c.clearance_min_speed + (1.0 - c.clearance_min_speed) * ramp
+        r, col = grids.to_cell(pose.x_m, pose.y_m)
+        phi = np.ones(trav.shape)
+        phi[r - rs.start, col - cs.start] = -1.0
+        try:
+            t = skfmm.travel_time(
+                np.ma.MaskedArray(phi, mask=~trav), speed, dx=grids.config.resolution_m
+            )
+        except ValueError:
+            return reach
+        out = np.full(reach.shape, np.inf)
+        out[rs, cs] = np.where(trav, np.ma.filled(t, np.inf), np.inf)
+        out[r, col] = 0.0
+        return out
+
     def plan(
         self, grids: OccupancyGrids, goal: np.ndarray, pose: Pose2D, reach: np.ndarray | None = None
     ) -> LocalPlan:
@@ -218,7 +267,7 @@ class FMMPlanner:
         if dist <= self.config.reached_m:
             return LocalPlan(None, dist, True, None)
         c = self.config
-        path = descend(reach, (gr, gc))
+        path = descend(self.path_field(grids, pose, reach, dist), (gr, gc))
         # in sight: no cell of the line brings the body into an obstacle. The path hugs the
         # inflated obstacles (radius plus margin), so a line between two of its cells would
         # otherwise cross that boundary on rasterising alone
