@@ -221,8 +221,8 @@ class FMMPlanner:
         c = self.config
         if c.clearance_ramp_m <= 0:
             return reach
-        # the slowest way is 1 / min_speed times the shortest one's time, so no cell of
-        # the quickest path lies farther than that from the robot
+        # the shortest path takes at most goal_m / min_speed, so no cell of the quickest
+        # one lies farther than that from the robot
         ok = reach <= goal_m / c.clearance_min_speed + grids.config.resolution_m
         rows, cols = np.nonzero(ok)
         if len(rows) < 2:
