@@ -108,7 +108,10 @@ class NavigatorSettings:
     verify_looks: turns an arrival may spend looking for an object it has to verify; one
     that is not confirmed or rejected by then is given up (an object the map puts beside
     the robot, but behind a wall, is never in view, and the looks went on until the
-    target's step budget ran out)."""
+    target's step budget ran out); retrace_max_bumps: once nothing else is reachable, a
+    find() retraces the path walked, collision marks or not (a tight doorway the robot came
+    through took bumps, and their marks closed it behind it), until it has bumped this many
+    times more (0: it never retraces)."""
 
     perceive_every_frame: bool = True
     vocabulary: tuple[str, ...] = ()
@@ -123,6 +126,7 @@ class NavigatorSettings:
     stuck_min_hits: tuple[int, ...] = ()
     blocked_arc_deg: float = 0.0
     verify_looks: int = 16
+    retrace_max_bumps: int = 12
     explore_pitch_rad: float = 0.0
     seed: int = 0
 
@@ -372,6 +376,8 @@ class Navigator:
         self._parallax_turns = 0
         self._forgiven = False
         self._stuck = 0
+        self._retrace = False
+        self._retrace_bumps = 0
         self._mark_clears = 0
         self._env_ms = 0.0
 
@@ -446,6 +452,7 @@ class Navigator:
                 pose.x_m, pose.y_m, pose.yaw_rad, self.config.local.radius_m, math.radians(arc)
             )
             self._blocked_in_row += 1
+            self._retrace_bumps += self._retrace
         elif self._last_action == Action.MOVE_FORWARD:
             self._blocked_in_row = 0
         if self._attacher.pending and geo.tracking_ok:
@@ -754,6 +761,8 @@ class Navigator:
             cancel = self._cancel
         self._forgiven = False
         self._stuck = 0
+        self._retrace = False
+        self._retrace_bumps = 0
         self._mark_clears = 0
         if self.grids is None:
             self._observe()
@@ -839,7 +848,7 @@ class Navigator:
         fixed_target = self._fixed_target(fixed) if goal_emb is None else None
         include = fixed_target.goal_mask if fixed_target is not None else None
         g = self._planning_grids()
-        reach = self.local.reach_field(g, pose, include=include)
+        reach = self._reach(g, pose, include=include)
         relaxed = False
         for _ in range(8):
             if goal_emb is not None:
@@ -849,11 +858,11 @@ class Navigator:
             if target is None and not relaxed:
                 # nothing reachable with the full inflation: try squeezing through with less
                 relaxed = True
-                reach = self.local.reach_field(g, pose, relaxed=True)
+                reach = self._reach(g, pose, relaxed=True)
                 continue
             if target is None and self._clear_marks():
                 relaxed = False
-                reach = self.local.reach_field(g, pose, include=include)
+                reach = self._reach(g, pose, include=include)
                 continue
             if target is None:
                 # nothing to go to: look around once before giving up
@@ -878,13 +887,13 @@ class Navigator:
                     self._forgiven = True
                     self._scan_turns = 0
                     relaxed = False
-                    reach = self.local.reach_field(g, pose, include=include)
+                    reach = self._reach(g, pose, include=include)
                     continue
                 if goal_emb is not None and self._loosen_map():
                     g = self._planning_grids()
                     self._scan_turns = _LOOK_ROUND_TURNS  # looked round already
                     relaxed = False
-                    reach = self.local.reach_field(g, pose)
+                    reach = self._reach(g, pose)
                     continue
                 return None, None, "done"
             self._scan_turns = 0
@@ -911,7 +920,7 @@ class Navigator:
                     # a fixed object to approach closer (approach_closer): its new target
                     fixed_target = self._fixed_target(fixed)
                     include = fixed_target.goal_mask if fixed_target is not None else None
-                    reach = self.local.reach_field(g, pose, include=include)
+                    reach = self._reach(g, pose, include=include)
                 continue
             if plan.action == Action.MOVE_FORWARD and self._blocked_in_row >= 3:
                 # the map says free but the robot keeps bumping: give this target up
@@ -924,11 +933,11 @@ class Navigator:
                 if goal_emb is None:
                     if not relaxed:
                         relaxed = True
-                        reach = self.local.reach_field(g, pose, relaxed=True, include=include)
+                        reach = self._reach(g, pose, relaxed=True, include=include)
                         continue
                     if self._clear_marks():
                         relaxed = False
-                        reach = self.local.reach_field(g, pose, include=include)
+                        reach = self._reach(g, pose, include=include)
                         continue
                     return None, target, target.mode.value
                 self.planner.ban(target.key, BanReason.UNREACHABLE)
@@ -964,15 +973,33 @@ class Navigator:
         """One more way out when nothing is reachable: first forget the videos' obstacles
         (a video attached a little off, by its own drift, or out of date, furniture moved,
         puts walls across the way: the robot's own map decides from here), then plan on
-        maps that take more depth points per obstacle (the next of stuck_min_hits); False
-        when none is left."""
+        maps that take more depth points per obstacle (the next of stuck_min_hits), then
+        let the robot retrace the path it walked (settings.retrace_max_bumps): a doorway
+        passable only along that path, its frame clipped on the way in, closed behind the
+        robot, and it gave up with half its steps left (seed-8-0-003, `rgb`); False when
+        none is left."""
         assert self.grids is not None
         if self.grids.drop_prior_obstacles():
             return True
         if self._stuck < len(self.config.settings.stuck_min_hits):
             self._stuck += 1
             return True
+        if not self._retrace and self.config.settings.retrace_max_bumps > 0:
+            self._retrace = True
+            return True
         return False
+
+    def _reach(
+        self,
+        g: OccupancyGrids,
+        pose: Pose2D,
+        relaxed: bool = False,
+        include: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The robot's reach field on g, retracing its path once _loosen_map has come to
+        that, until settings.retrace_max_bumps bumps are spent on it."""
+        retrace = self._retrace and self._retrace_bumps < self.config.settings.retrace_max_bumps
+        return self.local.reach_field(g, pose, relaxed=relaxed, include=include, retrace=retrace)
 
     def _planning_grids(self) -> OccupancyGrids:
         """The map to plan on: the map itself, or once a find() was stuck, a view of it that

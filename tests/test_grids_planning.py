@@ -860,3 +860,35 @@ def test_clearance_ramp_settings_are_checked() -> None:
         LocalPlannerConfig(clearance_ramp_m=0.15, clearance_min_speed=0.0)
     with pytest.raises(ValueError, match="clearance_ramp_m"):
         LocalPlannerConfig(clearance_ramp_m=-0.1)
+
+
+def test_retracing_leads_back_through_a_doorway_only_the_path_walked_passes() -> None:
+    """Regression (seed-8-0-003, `rgb`): the robot came through a doorway that its map
+    inflates shut, along a diagonal path. The path is stamped 8-connected and the marching
+    steps to side neighbours only, so the path walked led nowhere and the robot gave up
+    with half its steps left. Retracing, it is widened by a cell, and the collision marks
+    left by clipping the frame on the way in do not close it."""
+    g = _grids()
+    _room(g)
+    r0, c = g.to_cell(1.5, -0.1)
+    r1, _ = g.to_cell(1.5, 0.15)
+    g.obstacle_hits[r0:r1, c] = 0  # a 0.25 m gap: shut by the 0.21 m inflation
+    for x, y in ((1.1, -0.3), (1.9, 0.3)):
+        g.mark_footprint(x, y, 0.05)
+    rm, cm = g.to_cell(1.5, 0.0)
+    assert g.visited[rm - 1 : rm + 2, cm].any()  # the path crosses the doorway
+    g.version += 1
+    fmm = FMMPlanner()
+    pose = Pose2D(1.0, -0.3, 0.0)
+    outside = g.to_cell(2.2, 0.3)
+    assert not np.isfinite(fmm.reach_field(g, pose)[outside])
+    assert not np.isfinite(fmm.reach_field(g, pose, relaxed=True)[outside])
+    back = fmm.reach_field(g, pose, retrace=True)
+    assert 1.2 < back[outside] < 1.6  # along the path: 1.0 m of it, then 0.3 m on
+    plan = fmm.plan(g, disk_mask(g, (2.2, 0.3), 0.1), pose, back)
+    assert plan.action is not None and plan.subgoal_xy is not None
+    assert plan.subgoal_xy[0] > pose.x_m + 0.2
+    g.blocked[rm - 2 : rm + 3, cm] = True  # the frame clipped in the doorway
+    g.version += 1
+    assert not np.isfinite(fmm.reach_field(g, pose)[outside])
+    assert np.isfinite(fmm.reach_field(g, pose, retrace=True)[outside])

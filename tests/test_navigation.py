@@ -254,6 +254,56 @@ def test_a_robot_boxed_in_by_weak_depth_hits_plans_on_stronger_evidence(
         assert (g.obstacle_hits[ring.astype(bool)] >= 3).all()  # the map itself is unchanged
 
 
+@pytest.mark.parametrize("retrace_max_bumps", [0, 12])
+def test_a_robot_whose_way_out_only_its_own_path_passes_retraces_it(
+    world: SimWorld, text: MiniLMTextEncoder, retrace_max_bumps: int
+) -> None:
+    """Regression (seed-8-0-003, seed-103-0-004, `rgb`): depth obstacles closed every way
+    out of a pocket but the one the robot came in by, where collision marks cut the path
+    it walked; find() gave up with half its steps left. Now it retraces that path, marks
+    or not, and goes on."""
+    env = SimEnv(world, seed=0)
+    env.reset(easy_start(world, "bed"))
+    nav = build_sim_navigator(
+        tuned(get_preset("privileged"), "settings", retrace_max_bumps=retrace_max_bumps),
+        env,
+        text,
+    )
+    nav.look()
+    g, p = nav.grids, nav.pose
+    assert g is not None and p is not None
+    x0, y0 = p.x_m, p.y_m
+    # walk out 1.2 m along a diagonal in straight sight, and back
+    reach = nav.local.reach_field(g, p)
+    r, c = g.to_cell(x0, y0)
+    rr, cc = np.nonzero(np.abs(reach - 1.2) < 0.03)
+    dr, dc = np.abs(rr - r), np.abs(cc - c)
+    diag = (np.minimum(dr, dc) > 0.6 * np.maximum(dr, dc)) & (
+        np.hypot(dr, dc) * g.config.resolution_m > 1.15
+    )
+    assert diag.any()
+    out = g.to_world(int(rr[diag][0]), int(cc[diag][0]))
+    assert nav.go_to(out, 40).reason == StopReason.REACHED
+    assert nav.go_to((x0, y0), 40).reason == StopReason.REACHED
+    p = nav.pose
+    assert p is not None
+    r, c = g.to_cell(p.x_m, p.y_m)
+    ring = np.zeros(g.shape, np.uint8)
+    cv2.circle(ring, (c, r), 12, 1, 3)  # 0.6 m round the robot
+    wall = ring.astype(bool)
+    g.obstacle_hits[wall] += 50
+    g.blocked |= wall & g.visited  # the frame clipped on the way in
+    g.version += 1
+    st0 = env.privileged.state
+    res = nav.find("toilet", 60)
+    st = env.privileged.state
+    moved = math.hypot(st.x_m - st0.x_m, st.y_m - st0.y_m)
+    if not retrace_max_bumps:
+        assert res.reason == StopReason.NOT_FOUND and moved < 0.5
+    else:
+        assert res.reason != StopReason.NOT_FOUND and moved > 0.8
+
+
 def test_eval_runner_report_fields() -> None:
     rep = run_eval(
         EvalConfig(

@@ -131,6 +131,16 @@ def turn_toward(pose: Pose2D, x_m: float, y_m: float, tolerance_rad: float) -> A
     return Action.TURN_LEFT if err > 0 else Action.TURN_RIGHT
 
 
+def _widened(mask: np.ndarray) -> np.ndarray:
+    """mask grown by one cell to each side (a 3x3 cross)."""
+    out = mask.copy()
+    out[1:] |= mask[:-1]
+    out[:-1] |= mask[1:]
+    out[:, 1:] |= mask[:, :-1]
+    out[:, :-1] |= mask[:, 1:]
+    return out
+
+
 class FMMPlanner:
     """Closed-loop planner: recomputed from the current maps at every step."""
 
@@ -142,16 +152,26 @@ class FMMPlanner:
         c = self.config
         return grids.clearance_m() > c.radius_m + c.inflation_margin_m
 
-    def traversible(self, grids: OccupancyGrids, pose: Pose2D, relaxed: bool = False) -> np.ndarray:
+    def traversible(
+        self, grids: OccupancyGrids, pose: Pose2D, relaxed: bool = False, retrace: bool = False
+    ) -> np.ndarray:
         """Where the robot's centre may go. relaxed: inflate by relaxed_radius_m instead (a
-        fallback when nothing is reachable with the full inflation)."""
+        fallback when nothing is reachable with the full inflation); retrace: all of the path
+        walked, collision marks or not (the last way out of a pocket: a tight doorway's
+        frame, clipped on the way in, marks the path through it)."""
         c = self.config
         clear = grids.clearance_m()
         trav = clear > c.relaxed_radius_m if relaxed else self.standable(grids)
         # the path walked is traversible whatever the map says, but not where a bump since
         # showed the body cannot go: a pose that predicted a move the bump stopped put the
-        # path there, and the robot pushed on into the same obstacle for dozens of steps
-        trav |= grids.visited & ~grids.near_marks(c.radius_m)
+        # path there, and the robot pushed on into the same obstacle for dozens of steps.
+        # The path is stamped 8-connected and the marching only steps to the 4 side
+        # neighbours: retracing, it is widened by a cell, or a diagonal run of single
+        # cells leads nowhere (the caller bounds the bumps spent retracing)
+        if retrace:
+            trav |= _widened(grids.visited)
+        else:
+            trav |= grids.visited & ~grids.near_marks(c.radius_m)
         # the robot stands where it is: when the inflation says its own cell is blocked, let
         # it leave through nearby cells that are no closer to obstacles than it is now
         r, col = grids.to_cell(pose.x_m, pose.y_m)
@@ -175,10 +195,11 @@ class FMMPlanner:
         pose: Pose2D,
         relaxed: bool = False,
         include: np.ndarray | None = None,
+        retrace: bool = False,
     ) -> np.ndarray:
         """Travel distance (meters) from the robot to every cell over traversible cells (FMM,
         within the observed area plus a margin, widened to cover `include` when given, e.g. a
-        goal outside the map); inf where unreachable."""
+        goal outside the map); inf where unreachable. relaxed, retrace: as traversible."""
         rs, cs = grids.window(self.config.crop_margin_m)
         if include is not None and include.any():
             rows, cols = np.nonzero(include)
@@ -192,7 +213,7 @@ class FMMPlanner:
                 max(min(cs.start, int(cols.min()) - m), 0),
                 min(max(cs.stop, int(cols.max()) + m + 1), w),
             )
-        trav = self.traversible(grids, pose, relaxed)[rs, cs]
+        trav = self.traversible(grids, pose, relaxed, retrace)[rs, cs]
         full = np.full(grids.shape, np.inf)
         r, c = grids.to_cell(pose.x_m, pose.y_m)
         lr, lc = r - rs.start, c - cs.start
