@@ -629,7 +629,18 @@ class Navigator:
     def _objects_in_view(self, geo: GeometryEstimate) -> set[int]:
         if geo.point_map is None:
             return set()
-        return objects_in_view(self.objects, geo.point_map, geo.T_world_cam, self.intrinsics)
+        grids = self.grids
+        hidden = None
+        if grids is not None:
+            ob = grids.obstacle
+            cam_xy = geo.T_world_cam[:2, 3]
+
+            def hidden(xy: np.ndarray) -> bool:
+                return grids.sight_blocked(cam_xy, xy, ob)
+
+        return objects_in_view(
+            self.objects, geo.point_map, geo.T_world_cam, self.intrinsics, hidden_in_map=hidden
+        )
 
     # -- planning ----------------------------------------------------------------------------
     def _context(

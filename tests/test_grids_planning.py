@@ -892,3 +892,14 @@ def test_retracing_leads_back_through_a_doorway_only_the_path_walked_passes() ->
     g.version += 1
     assert not np.isfinite(fmm.reach_field(g, pose)[outside])
     assert np.isfinite(fmm.reach_field(g, pose, retrace=True)[outside])
+
+
+def test_sight_is_blocked_by_a_mapped_wall_between() -> None:
+    g = _grids()
+    _room(g)
+    inside, outside = np.array([0.0, 0.0]), np.array([2.2, 0.3])
+    assert g.sight_blocked(inside, outside)  # across the east wall
+    assert not g.sight_blocked(inside, np.array([1.0, 0.5]))
+    # the last skip_end_m is what is looked at: an object against the wall is not hidden by it
+    assert not g.sight_blocked(inside, np.array([1.55, 0.0]))
+    assert g.sight_blocked(inside, np.array([1.55, 0.0]), skip_end_m=0.0)

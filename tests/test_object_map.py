@@ -175,6 +175,37 @@ def test_objects_behind_a_wall_are_not_in_view() -> None:
     assert objects_in_view([behind, on_wall], far, T_world_cam, intr) == {0, 1}
 
 
+def test_where_depth_is_unsure_the_map_decides_what_hides_an_object() -> None:
+    """Regression (seed-105-0-000, `rgb`): monocular depth is confident on a few percent of
+    the pixels, so the depth test above rarely ran; a true goal seen round a wall counted
+    as in view and missed in every frame, and was rejected as a false positive. Where the
+    pixel's depth is not confident, hidden_in_map decides, from the object's nearest
+    point; where it is, the depth does."""
+    pm, intr = _wall_view(0.5)
+    unsure = PointMap(pm.points_cam, np.zeros_like(pm.confidence), pm.stride)
+    T_world_cam = np.eye(4)
+    g = np.linspace(-0.2, 0.2, 5)
+    pts = np.array([[x, y, 0.9 + d] for x in g for y in g for d in (0.0, 0.4)])
+    behind = MappedObject(0, pts, np.array([1.0, 0.0]), 0.9, Counter({"plant": 1}))
+    asked: list[np.ndarray] = []
+
+    def wall_between(xy: np.ndarray) -> bool:
+        asked.append(xy)
+        return True
+
+    assert objects_in_view([behind], unsure, T_world_cam, intr) == {0}
+    assert objects_in_view([behind], unsure, T_world_cam, intr, hidden_in_map=wall_between) == set()
+    assert len(asked) == 1 and asked[0].shape == (2,)
+    near = pts[np.isclose(pts[:, 2], 0.9)][:, :2]
+    assert np.min(np.linalg.norm(near - asked[0], axis=1)) < 1e-9  # its nearest face
+    assert objects_in_view([behind], unsure, T_world_cam, intr, hidden_in_map=lambda xy: False) == {
+        0
+    }
+    far, _ = _wall_view(3.0)  # confident depth, nothing in front: the map is not asked
+    assert objects_in_view([behind], far, T_world_cam, intr, hidden_in_map=wall_between) == {0}
+    assert len(asked) == 1
+
+
 def _slab(oid: int, x0: float, x1: float, z_m: float, label: str = "bed") -> MappedObject:
     """A frontal slab of points from x0 to x1 (camera frame) at depth z_m, 0.4 m tall."""
     pts = np.array([[x, y, z_m] for x in np.linspace(x0, x1, 21) for y in (-0.2, 0.0, 0.2)])

@@ -243,6 +243,27 @@ class OccupancyGrids:
         self._clearance = (self.version, out)
         return out
 
+    def sight_blocked(
+        self,
+        from_xy: np.ndarray,
+        to_xy: np.ndarray,
+        obstacle: np.ndarray | None = None,
+        skip_start_m: float = 0.25,
+        skip_end_m: float = 0.15,
+    ) -> bool:
+        """Whether an obstacle cell (of obstacle, default self.obstacle) lies on the segment
+        between two points (x, y in meters), leaving out its first skip_start_m (the robot's
+        own footprint) and its last skip_end_m (what is looked at maps as obstacle itself)."""
+        ob = self.obstacle if obstacle is None else obstacle
+        a, b = np.asarray(from_xy, dtype=float), np.asarray(to_xy, dtype=float)
+        length = float(np.linalg.norm(b - a))
+        if length <= skip_start_m + skip_end_m:
+            return False
+        step = self.config.resolution_m / 2
+        t = np.arange(skip_start_m, length - skip_end_m, step) / length
+        rows, cols, inside = self.cells_of(a[None] + t[:, None] * (b - a)[None])
+        return bool(ob[rows[inside], cols[inside]].any())
+
     def near_marks(self, radius_m: float) -> np.ndarray:
         """Cells within radius_m of a collision mark (cached until the map changes)."""
         c = self._near_marks

@@ -18,7 +18,7 @@ they never move a depth-backed object's points.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -327,6 +327,7 @@ def objects_in_view(
     hidden_margin_m: float = 0.25,
     min_inside: float = 0.6,
     min_area_frac: float = 0.01,
+    hidden_in_map: Callable[[np.ndarray], bool] | None = None,
 ) -> set[int]:
     """Ids of the objects whose centre projects into the image (10% border excluded), in
     front within max_range_m, at least min_inside of whose points project into the image
@@ -339,7 +340,11 @@ def objects_in_view(
     object's nearest point.
     (Comparing with the centre instead let a wall between the robot and an object count as
     a view of it, so an object only a video showed was rejected for not being detected
-    through the wall.)"""
+    through the wall.) Where that pixel's depth is not confident (monocular depth is
+    trusted on a few percent of the pixels), hidden_in_map, when given, decides from the
+    map: called with the world (x, y) of the object's nearest point, True when an obstacle
+    lies between (a true goal seen round a wall was counted missed in every frame and
+    rejected as a false positive, seed-105-0-000, `rgb`).)"""
     T_cam_world = np.linalg.inv(T_world_cam)
     R, t = T_cam_world[:3, :3], T_cam_world[:3, 3]
     intr = intrinsics
@@ -363,12 +368,16 @@ def objects_in_view(
         if du * dv < min_area_frac * intr.width * intr.height:
             continue
         r, c = min(int(v / s), h - 1), min(int(u / s), w - 1)
+        z = pts[:, 2]
+        front = z > 0.1
         if point_map.confidence[r, c] >= CONFIDENCE_THRESHOLD:
-            z = pts[:, 2]
-            front = z > 0.1
             nearest = float(z[front].min()) if front.any() else float(pc[2])
             if point_map.points_cam[r, c, 2] + hidden_margin_m < nearest:
                 continue  # something nearer hides it
+        elif hidden_in_map is not None:
+            near = o.points[int(np.argmin(np.where(front, z, np.inf)))] if front.any() else o.center
+            if hidden_in_map(near[:2]):
+                continue
         out.add(o.id)
     return out
 
