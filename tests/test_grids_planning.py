@@ -862,12 +862,13 @@ def test_clearance_ramp_settings_are_checked() -> None:
         LocalPlannerConfig(clearance_ramp_m=-0.1)
 
 
-def test_retracing_leads_back_through_a_doorway_only_the_path_walked_passes() -> None:
+def test_a_doorway_only_the_path_walked_passes_stays_open_behind_the_robot() -> None:
     """Regression (seed-8-0-003, `rgb`): the robot came through a doorway that its map
     inflates shut, along a diagonal path. The path is stamped 8-connected and the marching
-    steps to side neighbours only, so the path walked led nowhere and the robot gave up
-    with half its steps left. Retracing, it is widened by a cell, and the collision marks
-    left by clipping the frame on the way in do not close it."""
+    steps to side neighbours only, so the path walked led nowhere and the doorway closed
+    behind it; it is widened by a cell now. Collision marks beside the path (the frame
+    clipped on the way in) close it, except when retracing: the robot gave up there with
+    half its steps left."""
     g = _grids()
     _room(g)
     r0, c = g.to_cell(1.5, -0.1)
@@ -877,20 +878,22 @@ def test_retracing_leads_back_through_a_doorway_only_the_path_walked_passes() ->
         g.mark_footprint(x, y, 0.05)
     rm, cm = g.to_cell(1.5, 0.0)
     assert g.visited[rm - 1 : rm + 2, cm].any()  # the path crosses the doorway
+    v = g.visited
+    # a diagonal step with neither side cell walked: no side-neighbour link there
+    assert (v[:-1, :-1] & v[1:, 1:] & ~v[1:, :-1] & ~v[:-1, 1:]).any()
     g.version += 1
     fmm = FMMPlanner()
     pose = Pose2D(1.0, -0.3, 0.0)
     outside = g.to_cell(2.2, 0.3)
-    assert not np.isfinite(fmm.reach_field(g, pose)[outside])
-    assert not np.isfinite(fmm.reach_field(g, pose, relaxed=True)[outside])
-    back = fmm.reach_field(g, pose, retrace=True)
-    assert 1.2 < back[outside] < 1.6  # along the path: 1.0 m of it, then 0.3 m on
-    plan = fmm.plan(g, disk_mask(g, (2.2, 0.3), 0.1), pose, back)
+    walked = fmm.reach_field(g, pose)
+    assert 1.2 < walked[outside] < 1.6  # along the path: 1.0 m of it, then 0.3 m on
+    plan = fmm.plan(g, disk_mask(g, (2.2, 0.3), 0.1), pose, walked)
     assert plan.action is not None and plan.subgoal_xy is not None
     assert plan.subgoal_xy[0] > pose.x_m + 0.2
     g.blocked[rm - 2 : rm + 3, cm] = True  # the frame clipped in the doorway
     g.version += 1
     assert not np.isfinite(fmm.reach_field(g, pose)[outside])
+    assert not np.isfinite(fmm.reach_field(g, pose, relaxed=True)[outside])
     assert np.isfinite(fmm.reach_field(g, pose, retrace=True)[outside])
 
 

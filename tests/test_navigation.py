@@ -265,7 +265,14 @@ def test_a_robot_whose_way_out_only_its_own_path_passes_retraces_it(
     env = SimEnv(world, seed=0)
     env.reset(easy_start(world, "bed"))
     nav = build_sim_navigator(
-        tuned(get_preset("privileged"), "settings", retrace_max_bumps=retrace_max_bumps),
+        # marks that stay (bumps that mark afresh, in the episodes): cleared, the path
+        # walked is open anyway
+        tuned(
+            get_preset("privileged"),
+            "settings",
+            retrace_max_bumps=retrace_max_bumps,
+            max_mark_clears=0,
+        ),
         env,
         text,
     )

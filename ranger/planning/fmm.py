@@ -158,20 +158,20 @@ class FMMPlanner:
         """Where the robot's centre may go. relaxed: inflate by relaxed_radius_m instead (a
         fallback when nothing is reachable with the full inflation); retrace: all of the path
         walked, collision marks or not (the last way out of a pocket: a tight doorway's
-        frame, clipped on the way in, marks the path through it)."""
+        frame, clipped on the way in, marks the path through it). The path walked is
+        traversible, widened by a cell, except near collision marks when not retracing."""
         c = self.config
         clear = grids.clearance_m()
         trav = clear > c.relaxed_radius_m if relaxed else self.standable(grids)
         # the path walked is traversible whatever the map says, but not where a bump since
         # showed the body cannot go: a pose that predicted a move the bump stopped put the
         # path there, and the robot pushed on into the same obstacle for dozens of steps.
+        # Retracing, the marks count for nothing (the caller bounds the bumps spent so).
         # The path is stamped 8-connected and the marching only steps to the 4 side
-        # neighbours: retracing, it is widened by a cell, or a diagonal run of single
-        # cells leads nowhere (the caller bounds the bumps spent retracing)
-        if retrace:
-            trav |= _widened(grids.visited)
-        else:
-            trav |= grids.visited & ~grids.near_marks(c.radius_m)
+        # neighbours, so it is widened by a cell: a diagonal run of single cells led
+        # nowhere, and a doorway the map inflates shut closed behind the robot
+        walked = _widened(grids.visited)
+        trav |= walked if retrace else walked & ~grids.near_marks(c.radius_m)
         # the robot stands where it is: when the inflation says its own cell is blocked, let
         # it leave through nearby cells that are no closer to obstacles than it is now
         r, col = grids.to_cell(pose.x_m, pose.y_m)
