@@ -452,7 +452,8 @@ class Navigator:
                 pose.x_m, pose.y_m, pose.yaw_rad, self.config.local.radius_m, math.radians(arc)
             )
             self._blocked_in_row += 1
-            self._retrace_bumps += self._retrace
+            if self._retrace:
+                self._retrace_bumps += 1
         elif self._last_action == Action.MOVE_FORWARD:
             self._blocked_in_row = 0
         if self._attacher.pending and geo.tracking_ok:

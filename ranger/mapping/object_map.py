@@ -343,8 +343,8 @@ def objects_in_view(
     through the wall.) Where that pixel's depth is not confident (monocular depth is
     trusted on a few percent of the pixels), hidden_in_map, when given, decides from the
     map: called with the world (x, y) of the object's nearest point, True when an obstacle
-    lies between (a true goal seen round a wall was counted missed in every frame and
-    rejected as a false positive, seed-105-0-000, `rgb`).)"""
+    lies between. (A true goal seen round a wall was counted missed in every frame and
+    rejected as a false positive, seed-105-0-000, `rgb`.)"""
     T_cam_world = np.linalg.inv(T_world_cam)
     R, t = T_cam_world[:3, :3], T_cam_world[:3, 3]
     intr = intrinsics
