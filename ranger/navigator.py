@@ -706,7 +706,7 @@ class Navigator:
                 tgt = planner.select(self._context(pose, emb, reach, vm))
             else:
                 assert target is not None
-                tgt = self._fixed_target(self.resolve_target(target))
+                tgt = self._fixed_target(self.resolve_target(target), pose)
                 include = tgt.goal_mask if tgt is not None else None
                 reach = self.local.reach_field(self.grids, pose, include=include)
             if tgt is None:
@@ -857,7 +857,7 @@ class Navigator:
                 None,
                 "random",
             )
-        fixed_target = self._fixed_target(fixed) if goal_emb is None else None
+        fixed_target = self._fixed_target(fixed, pose) if goal_emb is None else None
         include = fixed_target.goal_mask if fixed_target is not None else None
         g = self._planning_grids()
         reach = self._reach(g, pose, include=include)
@@ -930,7 +930,7 @@ class Navigator:
                     return act, target, target.mode.value
                 if goal_emb is None:
                     # a fixed object to approach closer (approach_closer): its new target
-                    fixed_target = self._fixed_target(fixed)
+                    fixed_target = self._fixed_target(fixed, pose)
                     include = fixed_target.goal_mask if fixed_target is not None else None
                     reach = self._reach(g, pose, include=include)
                 continue
@@ -1033,7 +1033,9 @@ class Navigator:
         self._mark_clears += 1
         return True
 
-    def _fixed_target(self, fixed: int | tuple[float, float] | None) -> Target | None:
+    def _fixed_target(
+        self, fixed: int | tuple[float, float] | None, pose: Pose2D | None = None
+    ) -> Target | None:
         assert self.grids is not None
         if isinstance(fixed, tuple):
             return Target(
@@ -1049,8 +1051,11 @@ class Navigator:
             o = self.objects.get(fixed)
             if o is None:
                 return None
+            reach = None
+            if pose is not None and self.planner.foot_of(o.id) is not None:
+                reach = self._reach(self._planning_grids(), pose)
             return self.planner.target_for(
-                self.grids, o, Mode.NAVIGATE, self.local.standable(self.grids)
+                self.grids, o, Mode.NAVIGATE, self.local.standable(self.grids), reach
             )
         return None
 

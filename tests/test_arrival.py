@@ -17,6 +17,7 @@ from ranger.planning.high_level import (
     BanReason,
     HierarchicalPlanner,
     Mode,
+    PlannerConfig,
     Target,
     frontier_key,
     object_key,
@@ -109,6 +110,30 @@ def test_a_far_foot_is_closed_in_on_unless_the_body_would_touch_an_obstacle() ->
             assert step == Action.MOVE_FORWARD
             moves = [arrival.act(level, t, s, planner, objects, g, feet) for s in (3, 4)]
             assert moves == [Action.MOVE_FORWARD] * 2
+
+
+def test_an_arrival_refused_short_of_the_foot_hands_the_foot_to_the_planner() -> None:
+    """Regression (seed-1-0-000, `rgb`): the step closer to a foot seen out of range was
+    refused both rounds, and the closer approach went by the object's points, which had
+    bled round the robot. The planner gets the foot to approach instead."""
+    contact = GroundContactConfig(enabled=True, close_in_m=0.9, forward_step_m=0.25)
+    sofa = MappedObject(0, _cube(1.0, 0.0), np.ones(4), 0.9, Counter(sofa=3), 3)
+    level, down = Pose2D(0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0, pitch_rad=-0.5)
+    feet = [SeenFoot(0, "sofa", (1.6, 0.0), step=3)]
+    g = _grids()
+    r, c = g.to_cell(0.35, 0.0)
+    g.obstacle_hits[r, c] = 5
+    g._grow(r, c, r, c)
+    planner = HierarchicalPlanner(PlannerConfig(approach_closer_m=0.6))
+    objects, oid = _map_with(sofa)
+    arrival = Arrival(contact, verify_looks=16, tau_obs=4, radius_m=0.18)
+    t = _target(g, Mode.GOAL, (1.0, 0.0), oid)
+    acts = [
+        arrival.act(pose, t, k, planner, objects, g, feet)
+        for k, pose in enumerate((level, down, level, down, level))
+    ]
+    assert acts == [Action.LOOK_DOWN, Action.LOOK_UP, Action.LOOK_DOWN, Action.LOOK_UP, None]
+    assert planner.foot_of(oid) == (1.6, 0.0)
 
 
 def test_a_foot_seen_within_the_success_range_is_stopped_at() -> None:

@@ -725,6 +725,38 @@ def test_an_unconfirmed_arrival_approaches_closer() -> None:
     assert not HierarchicalPlanner(PlannerConfig()).approach_closer(3)
 
 
+@pytest.mark.parametrize("wall", [False, True])
+def test_a_closer_approach_goes_to_the_foot_seen_out_of_range(wall: bool) -> None:
+    """Regression (seed-1-0-000, `rgb`): depth that bled in front of a chair put its
+    points round the robot, and its foot, seen 1.3 m off, refused the step closer (a
+    mapped obstacle one step ahead). The closer approach went by the points, so the robot
+    stopped where it stood, 0.15 m out of range. Now it goes to approach_m of that foot,
+    unless the path there is longer than foot_detour_m (a wall between: it went 7 m round
+    a coffee table through cells the map had guessed, seed-103-0-003), when it goes by the
+    points as before."""
+    g = _grids()
+    _room(g)
+    if wall:
+        # a wall at x = 0.6 m with a way round only at its north end
+        lo, hi = g.to_cell(0.6, -1.5), g.to_cell(0.6, 0.9)
+        g.obstacle_hits[lo[0] : hi[0] + 1, lo[1] - 1 : lo[1] + 1] = 5
+        g._grow(0, 0, g.shape[0] - 1, g.shape[1] - 1)
+    bled = np.array([[0.3, 0.0, 0.4], [0.3, 0.05, 0.4]])
+    goal = _object(bled, np.array([1.0, 0.0], np.float32), 0.9, oid=3)
+    planner = HierarchicalPlanner(PlannerConfig(approach_m=0.8, approach_closer_m=0.5))
+
+    def way() -> float:
+        ctx = _ctx(g, [goal])
+        t = planner.select(ctx)
+        assert t is not None and t.mode == Mode.GOAL and t.object_id == 3
+        return float(ctx.reach[t.goal_mask].min())
+
+    assert way() == pytest.approx(0.0, abs=0.01)
+    assert planner.approach_closer(3, (1.3, 0.0))
+    assert planner.foot_of(3) == (1.3, 0.0)
+    assert way() == pytest.approx(0.0 if wall else 0.5, abs=0.08)
+
+
 def test_a_frontier_the_robot_stood_at_stays_visited() -> None:
     """Regression (seed-0-0-004, `rgb`): a patch of floor beside the robot that the camera
     never sees (it sees the floor only beyond about a meter) borders a frontier. Within

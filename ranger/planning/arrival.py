@@ -44,6 +44,7 @@ class Arrival:
         self._close_key: TargetKey | None = None
         self._close_rounds = 0
         self._close_confirmed = False  # the latest look saw the target's foot in range
+        self._short_foot: tuple[float, float] | None = None  # ... or that foot, out of range
         self._look_key: TargetKey | None = None  # the target the verification looks are for
         self._looks = 0
 
@@ -80,7 +81,7 @@ class Arrival:
             action = self._close_in(pose, o, target.key, grids, feet, blocked)
             if action is not None:
                 return action
-            if not self._close_confirmed and planner.approach_closer(o.id):
+            if not self._close_confirmed and planner.approach_closer(o.id, self._short_foot):
                 self._close_key = None  # the closer arrival gets its own looks
                 return None
         if target.mode == Mode.NAVIGATE or (
@@ -120,11 +121,13 @@ class Arrival:
         refused (blocked: what stopped it is not in the map, or is the object's own points,
         which the clearance check lets pass; pushing on gets no nearer); then look again
         (max_close_rounds looks per target). The foot is the latest seen ahead of the
-        target or of its label (foot_ahead). None: stop here."""
+        target or of its label (foot_ahead); one still out of range at the end is what the
+        planner's closer approach heads for (approach_closer). None: stop here."""
         c = self.contact
         if key != self._close_key:
             self._close_key, self._close_rounds, self._closing_steps = key, 0, 0
             self._close_confirmed = False
+            self._short_foot = None
         if blocked:
             self._closing_steps = 0
         if self._closing_steps > 0:
@@ -153,6 +156,7 @@ class Arrival:
             return None
         range_m = math.hypot(foot.xy_m[0] - pose.x_m, foot.xy_m[1] - pose.y_m)
         self._close_confirmed = range_m <= c.close_in_m
+        self._short_foot = None if self._close_confirmed else foot.xy_m
         if range_m > c.close_in_m:
             self._closing_steps = math.ceil((range_m - c.close_in_m) / c.forward_step_m)
             self._closing_xy = foot.xy_m

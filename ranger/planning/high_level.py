@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from functools import cached_property
 from typing import Protocol
@@ -111,6 +111,9 @@ class PlannerConfig:
     match_margin of the best vocabulary match and at least match_min; approach_m: stop
     distance from the object's points; approach_closer_m: the distance for an object whose
     arrival its foot did not confirm (see HierarchicalPlanner.approach_closer; None: none);
+    foot_detour_m: the longest path (meters) to approach_m of the foot that such an
+    arrival saw out of range (a longer one goes round what refused the step, through
+    cells the map has only guessed, and the closer approach goes by the object's points);
     budget_steps (+ budget_steps_per_m per meter of path when it is chosen): steps before an
     unreached target is blacklisted (a goal 10 m away that a video showed needs more than
     one a room away); distance_weight: value lost per meter of travel; hysteresis: score
@@ -137,6 +140,7 @@ class PlannerConfig:
     match_min: float = 0.45
     approach_m: float = 0.8
     approach_closer_m: float | None = None
+    foot_detour_m: float = 1.5
     budget_steps: int = 80
     budget_steps_per_m: float = 6.0
     retry_near_m: float = 1.5
@@ -313,7 +317,8 @@ class HierarchicalPlanner:
     # the current target's progress, and that of targets left within resume_steps
     _pursuits: dict[TargetKey, _Pursuit] = field(default_factory=dict)
     _banned_xy: list[tuple[float, float]] = field(default_factory=list)
-    _closer: set[int] = field(default_factory=set)
+    # objects to approach closer, each with the floor contact its arrival saw out of range
+    _closer: dict[int, tuple[float, float] | None] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.config.frontier_choice == FrontierChoice.ORACLE and self.goal_distance is None:
@@ -381,13 +386,17 @@ class HierarchicalPlanner:
             p.steps -= 1
             p.last_progress = min(p.last_progress, p.steps)
 
-    def approach_closer(self, object_id: int) -> bool:
+    def approach_closer(self, object_id: int, foot_xy: tuple[float, float] | None = None) -> bool:
         """From now on approach this object to approach_closer_m: the robot arrived by the
         map, and the object's foot did not confirm that it is in range (not seen, or the
-        step toward it refused). False when there is no closer distance or it is in use."""
+        step toward it refused). foot_xy (world, m): the foot that arrival saw out of
+        range; the closer approach goes to within approach_closer_m of it (depth that bled
+        in front of the object put its points round the robot, and something in between,
+        a table before a sofa, refused the step), else of the object's points. False when
+        there is no closer distance or it is in use."""
         if self.config.approach_closer_m is None or object_id in self._closer:
             return False
-        self._closer.add(object_id)
+        self._closer[object_id] = foot_xy
         return True
 
     def approach_distance_m(self, object_id: int) -> float:
@@ -399,15 +408,41 @@ class HierarchicalPlanner:
         return c.approach_m
 
     def target_for(
-        self, grids: OccupancyGrids, o: MappedObject, mode: Mode, standable: np.ndarray
+        self,
+        grids: OccupancyGrids,
+        o: MappedObject,
+        mode: Mode,
+        standable: np.ndarray,
+        reach: np.ndarray | None = None,
     ) -> Target:
         """The target for approaching an object (see object_target), at
-        approach_distance_m of its points: for find()'s choices and go_to's alike."""
+        approach_distance_m of its points: for find()'s choices and go_to's alike. Once an
+        arrival saw the object's foot out of range (approach_closer), the cells within
+        approach_m of that foot that reach (the robot's reach field, meters) puts within
+        foot_detour_m are the target instead, where there are any."""
         approach = self.approach_distance_m(o.id)
-        return object_target(grids, o, mode, approach, standable, self.config.own_margin_m)
+        t = object_target(grids, o, mode, approach, standable, self.config.own_margin_m)
+        foot = self._closer.get(o.id)
+        if foot is not None and reach is not None:
+            at_foot = approach_mask(
+                grids,
+                np.array([[foot[0], foot[1], 0.0]]),
+                self.config.approach_m,
+                standable,
+                self.config.own_margin_m,
+            )
+            at_foot &= standable & (reach <= self.config.foot_detour_m)
+            if at_foot.any():
+                t = replace(t, goal_mask=at_foot)
+        return t
+
+    def foot_of(self, object_id: int) -> tuple[float, float] | None:
+        """The foot (world x, y, meters) an unconfirmed arrival at this object saw out of
+        range, if any (see approach_closer)."""
+        return self._closer.get(object_id)
 
     def _object_target(self, o: MappedObject, mode: Mode, ctx: PlanContext) -> Target | None:
-        t = self.target_for(ctx.grids, o, mode, ctx.reachable)
+        t = self.target_for(ctx.grids, o, mode, ctx.reachable, ctx.reach)
         d = ctx.reach[t.goal_mask]
         if d.size == 0 or not np.isfinite(d).any():
             return None
