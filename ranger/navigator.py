@@ -539,7 +539,7 @@ class Navigator:
         vouched = objects_under_boxes(
             self.objects, in_view, dets, geo.T_world_cam, self.intrinsics, (w, h)
         )
-        self.objects.note_visibility(in_view, {i for i in ids if i >= 0} | vouched)
+        self.objects.note_visibility(in_view, {i for i in ids if i >= 0}, vouched)
         pm = geo.point_map
         if geo.is_keyframe and pm is not None:
             mc = self.config.memory

@@ -260,3 +260,33 @@ def test_a_box_of_the_objects_label_vouches_for_it() -> None:
     # an object behind the camera is under no box
     back = _slab(3, -0.6, -0.2, -1.0)
     assert objects_under_boxes([back], {3}, box, np.eye(4), intr, (64, 48)) == set()
+
+
+def test_boxes_vouch_for_an_object_only_so_long() -> None:
+    """Regression (seed-100-0-004, `rgb`): monocular depth put one view of a sofa 3 m in
+    front of it; the boxes of the real sofa behind it vouched for the stray copy in every
+    frame as the robot walked up, no miss was counted, and the robot stopped at it. A box
+    vouches for at most max_vouched_run frames since a detection was last fused in."""
+    m = ObjectMap(ObjectMapConfig(max_vouched_run=3))
+    (oid,) = m.update(
+        [ObjectObservation("sofa", 0.9, _box_points((1, 0, 0), (1.5, 0.5, 0.5)), _feat(0))], 0
+    )
+    o = m.get(oid)
+    assert o is not None
+    for _ in range(5):
+        m.note_visibility({oid}, set(), {oid})
+    assert (o.n_in_view, o.n_missed, o.n_vouched_run) == (5, 2, 3)
+    # a detection fused in starts the count again
+    m.note_visibility({oid}, {oid}, set())
+    m.note_visibility({oid}, set(), {oid})
+    assert (o.n_in_view, o.n_missed, o.n_vouched_run) == (7, 2, 1)
+    # without a limit, boxes vouch for it for good; in view and under no box is a miss
+    free = ObjectMap(ObjectMapConfig(max_vouched_run=None))
+    (fid,) = free.update(
+        [ObjectObservation("sofa", 0.9, _box_points((1, 0, 0), (1.5, 0.5, 0.5)), _feat(0))], 0
+    )
+    for _ in range(6):
+        free.note_visibility({fid}, set(), {fid})
+    free.note_visibility({fid}, set())
+    f = free.get(fid)
+    assert f is not None and (f.n_in_view, f.n_missed) == (7, 1)

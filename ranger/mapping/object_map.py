@@ -40,7 +40,11 @@ class ObjectMapConfig:
     merges in four rgb episodes, views of one label were >= 0.84 in 99% of them, and
     neighbouring labels are 0.49-0.67 apart (bed / nightstand 0.60); a detector's wrong
     label does not matter, since the feature comes from the pixels. Another embedder needs
-    its own value."""
+    its own value. max_vouched_run: in-view frames since a detection was last fused into
+    an object that a box of its label may vouch for it (objects_under_boxes); after that
+    such frames count as misses (None: no limit). Seed-100-0-004: monocular depth put
+    one sofa view 3 m in front of the sofa; the real sofa's boxes, behind it, vouched for
+    it ten frames in a row as the robot walked up to it, and it stopped there."""
 
     w_vis: float = 0.5
     w_geo: float = 0.5
@@ -51,6 +55,7 @@ class ObjectMapConfig:
     max_points: int = 4000
     contact_tolerance: float = 0.1
     min_visual: float = 0.75
+    max_vouched_run: int | None = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,7 +78,8 @@ class ObjectObservation:
 @dataclass(eq=False)
 class MappedObject:
     """A fused object. Counters: detections merged into it, times it was in view, and times it
-    was in view but not detected (used to reject false positives). unverified: known only
+    was in view but not detected (used to reject false positives), and the in-view frames
+    since a detection was last fused into it that a box of its label vouched for. unverified: known only
     from a prior map (a contextual video), not detected live yet. contact_range_m: the
     points are a ground-contact stand-in seen from this range (meters); None once depth
     has placed the object."""
@@ -86,6 +92,7 @@ class MappedObject:
     n_detections: int = 0
     n_in_view: int = 0
     n_missed: int = 0
+    n_vouched_run: int = 0
     first_step: int = 0
     last_step: int = 0
     unverified: bool = False
@@ -307,14 +314,24 @@ class ObjectMap:
             ids.append(best.id)
         return ids
 
-    def note_visibility(self, in_view: set[int], detected: set[int]) -> None:
-        """Count, for objects that should be visible now, whether they were detected."""
+    def note_visibility(
+        self, in_view: set[int], detected: set[int], vouched: set[int] | None = None
+    ) -> None:
+        """Count, for objects that should be visible now, whether they were detected:
+        detected ones had a detection fused in; vouched ones lie under a box of their label
+        (objects_under_boxes), which is no miss for up to config.max_vouched_run frames
+        since a detection was last fused into the object."""
+        cap = self.config.max_vouched_run
         for oid in in_view:
             o = self._objects.get(oid)
             if o is None:
                 continue
             o.n_in_view += 1
-            if oid not in detected:
+            if oid in detected:
+                o.n_vouched_run = 0
+            elif vouched is not None and oid in vouched and (cap is None or o.n_vouched_run < cap):
+                o.n_vouched_run += 1
+            else:
                 o.n_missed += 1
 
 
