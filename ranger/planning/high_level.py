@@ -390,10 +390,11 @@ class HierarchicalPlanner:
         """From now on approach this object to approach_closer_m: the robot arrived by the
         map, and the object's foot did not confirm that it is in range (not seen, or the
         step toward it refused). foot_xy (world, m): the foot that arrival saw out of
-        range; the closer approach goes to within approach_closer_m of it (depth that bled
-        in front of the object put its points round the robot, and something in between,
-        a table before a sofa, refused the step), else of the object's points. False when
-        there is no closer distance or it is in use."""
+        range; the closer approach goes to within approach_m of it where the path there
+        is short (see target_for; depth that bled in front of the object put its points
+        round the robot, and something in between refused the step), else to
+        approach_closer_m of the object's points. False when there is no closer distance
+        or it is in use."""
         if self.config.approach_closer_m is None or object_id in self._closer:
             return False
         self._closer[object_id] = foot_xy
