@@ -703,6 +703,14 @@ def test_subgoal_ahead_on_a_speckled_map() -> None:
     assert min(near) >= 0.2
 
 
+def _goal_way(g: OccupancyGrids, goal: MappedObject, planner: HierarchicalPlanner) -> float:
+    """The path length (m) from the origin to the goal target the planner picks for goal."""
+    ctx = _ctx(g, [goal])
+    t = planner.select(ctx)
+    assert t is not None and t.mode == Mode.GOAL and t.object_id == goal.id
+    return float(ctx.reach[t.goal_mask].min())
+
+
 def test_an_unconfirmed_arrival_approaches_closer() -> None:
     """An object whose foot did not confirm the arrival (monocular depth maps its near
     surface, or bled in front of it) is approached to approach_closer_m from then on, once."""
@@ -712,15 +720,9 @@ def test_an_unconfirmed_arrival_approaches_closer() -> None:
     goal = _object(pts, np.array([1.0, 0.0], np.float32), 0.9, oid=3)
     planner = HierarchicalPlanner(PlannerConfig(approach_m=0.8, approach_closer_m=0.5))
 
-    def way() -> float:
-        ctx = _ctx(g, [goal])
-        t = planner.select(ctx)
-        assert t is not None and t.mode == Mode.GOAL and t.object_id == 3
-        return float(ctx.reach[t.goal_mask].min())
-
-    far = way()
+    far = _goal_way(g, goal, planner)
     assert planner.approach_closer(3) and not planner.approach_closer(3)
-    assert way() == pytest.approx(far + 0.3, abs=0.08)
+    assert _goal_way(g, goal, planner) == pytest.approx(far + 0.3, abs=0.08)
     # without a closer distance there is no second stage
     assert not HierarchicalPlanner(PlannerConfig()).approach_closer(3)
 
@@ -745,16 +747,10 @@ def test_a_closer_approach_goes_to_the_foot_seen_out_of_range(wall: bool) -> Non
     goal = _object(bled, np.array([1.0, 0.0], np.float32), 0.9, oid=3)
     planner = HierarchicalPlanner(PlannerConfig(approach_m=0.8, approach_closer_m=0.5))
 
-    def way() -> float:
-        ctx = _ctx(g, [goal])
-        t = planner.select(ctx)
-        assert t is not None and t.mode == Mode.GOAL and t.object_id == 3
-        return float(ctx.reach[t.goal_mask].min())
-
-    assert way() == pytest.approx(0.0, abs=0.01)
+    assert _goal_way(g, goal, planner) == pytest.approx(0.0, abs=0.01)
     assert planner.approach_closer(3, (1.3, 0.0))
     assert planner.foot_of(3) == (1.3, 0.0)
-    assert way() == pytest.approx(0.0 if wall else 0.5, abs=0.08)
+    assert _goal_way(g, goal, planner) == pytest.approx(0.0 if wall else 0.5, abs=0.08)
 
 
 def test_a_frontier_the_robot_stood_at_stays_visited() -> None:
