@@ -40,11 +40,11 @@ class Arrival:
         self.tau_obs = tau_obs
         self.radius_m = radius_m
         self._closing_steps = 0
-        self._closing_xy: tuple[float, float] = (0.0, 0.0)  # the foot those steps go to
+        # the foot those steps go to: the latest seen out of range for this target
+        self._closing_xy: tuple[float, float] | None = None
         self._close_key: TargetKey | None = None
         self._close_rounds = 0
         self._close_confirmed = False  # the latest look saw the target's foot in range
-        self._short_foot: tuple[float, float] | None = None  # ... or that foot, out of range
         self._look_key: TargetKey | None = None  # the target the verification looks are for
         self._looks = 0
 
@@ -81,7 +81,7 @@ class Arrival:
             action = self._close_in(pose, o, target.key, grids, feet, blocked)
             if action is not None:
                 return action
-            if not self._close_confirmed and planner.approach_closer(o.id, self._short_foot):
+            if not self._close_confirmed and planner.approach_closer(o.id, self._closing_xy):
                 self._close_key = None  # the closer arrival gets its own looks
                 return None
         if target.mode == Mode.NAVIGATE or (
@@ -127,12 +127,13 @@ class Arrival:
         if key != self._close_key:
             self._close_key, self._close_rounds, self._closing_steps = key, 0, 0
             self._close_confirmed = False
-            self._short_foot = None
+            self._closing_xy = None
         if blocked:
             self._closing_steps = 0
         if self._closing_steps > 0:
             if pose.pitch_rad < -LEVEL_PITCH_RAD:
                 return Action.LOOK_UP
+            assert self._closing_xy is not None  # set with the steps
             if c.face_foot_rad is not None:
                 turn = turn_toward(pose, *self._closing_xy, c.face_foot_rad)
                 if turn is not None:
@@ -156,7 +157,6 @@ class Arrival:
             return None
         range_m = math.hypot(foot.xy_m[0] - pose.x_m, foot.xy_m[1] - pose.y_m)
         self._close_confirmed = range_m <= c.close_in_m
-        self._short_foot = None if self._close_confirmed else foot.xy_m
         if range_m > c.close_in_m:
             self._closing_steps = math.ceil((range_m - c.close_in_m) / c.forward_step_m)
             self._closing_xy = foot.xy_m
