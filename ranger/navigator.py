@@ -861,19 +861,20 @@ class Navigator:
         include = fixed_target.goal_mask if fixed_target is not None else None
         g = self._planning_grids()
         reach = self._reach(g, pose, include=include)
-        relaxed = False
-        for _ in range(8):
+        relaxed = 0  # how many of local.relaxed_radii_m the reach field has tried
+        levels = len(self.config.local.relaxed_radii_m)
+        for _ in range(4 + 4 * levels):
             if goal_emb is not None:
                 target = self.planner.select(self._context(pose, goal_emb, reach, grids=g))
             else:
                 target = fixed_target
-            if target is None and not relaxed:
-                # nothing reachable with the full inflation: try squeezing through with less
-                relaxed = True
-                reach = self._reach(g, pose, relaxed=True)
+            if target is None and relaxed < levels:
+                # nothing reachable with this inflation: try squeezing through with less
+                relaxed += 1
+                reach = self._reach(g, pose, relaxed=relaxed)
                 continue
             if target is None and self._clear_marks():
-                relaxed = False
+                relaxed = 0
                 reach = self._reach(g, pose, include=include)
                 continue
             if target is None:
@@ -898,13 +899,13 @@ class Navigator:
                 if goal_emb is not None and not self._forgiven and self.planner.forgive_frontiers():
                     self._forgiven = True
                     self._scan_turns = 0
-                    relaxed = False
+                    relaxed = 0
                     reach = self._reach(g, pose, include=include)
                     continue
                 if goal_emb is not None and self._loosen_map():
                     g = self._planning_grids()
                     self._scan_turns = _LOOK_ROUND_TURNS  # looked round already
-                    relaxed = False
+                    relaxed = 0
                     reach = self._reach(g, pose)
                     continue
                 return None, None, "done"
@@ -943,12 +944,12 @@ class Navigator:
                 return Action.TURN_LEFT, target, target.mode.value
             if plan.action is None:
                 if goal_emb is None:
-                    if not relaxed:
-                        relaxed = True
-                        reach = self._reach(g, pose, relaxed=True, include=include)
+                    if relaxed < levels:
+                        relaxed += 1
+                        reach = self._reach(g, pose, relaxed=relaxed, include=include)
                         continue
                     if self._clear_marks():
-                        relaxed = False
+                        relaxed = 0
                         reach = self._reach(g, pose, include=include)
                         continue
                     return None, target, target.mode.value
@@ -1005,10 +1006,11 @@ class Navigator:
         self,
         g: OccupancyGrids,
         pose: Pose2D,
-        relaxed: bool = False,
+        relaxed: int = 0,
         include: np.ndarray | None = None,
     ) -> np.ndarray:
-        """The robot's reach field on g, retracing its path once _loosen_map has come to
+        """The robot's reach field on g (relaxed: the k-th of local.relaxed_radii_m for the
+        inflation, 0 for the full one), retracing its path once _loosen_map has come to
         that, until settings.retrace_max_bumps bumps are spent on it."""
         retrace = self._retrace and self._retrace_bumps < self.config.settings.retrace_max_bumps
         return self.local.reach_field(g, pose, relaxed=relaxed, include=include, retrace=retrace)

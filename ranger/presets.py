@@ -160,8 +160,16 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
         contact=replace(nav.contact, enabled=True, place_beyond_m=2.5 if floor_scan else None),
         floor_scan=replace(nav.floor_scan, enabled=floor_scan),
         # paths keep off the obstacles where they can: a monocular map's walls are a few
-        # centimetres off, and the shortest path hugs the inflated ones (bumps)
-        local=replace(nav.local, clearance_ramp_m=0.15, clearance_min_speed=0.5),
+        # centimetres off, and the shortest path hugs the inflated ones (bumps). A robot
+        # that reaches nothing squeezes through 0.34 m gaps before 0.30 m ones: depth's
+        # speckles leave gaps the body cannot take, and a way through one that opened and
+        # closed from step to step turned the robot back and forth (seed-107-0-003)
+        local=replace(
+            nav.local,
+            clearance_ramp_m=0.15,
+            clearance_min_speed=0.5,
+            relaxed_radii_m=(0.17, 0.15),
+        ),
     )
 
 

@@ -934,3 +934,35 @@ def test_sight_is_blocked_by_a_mapped_wall_between() -> None:
     # the last skip_end_m is what is looked at: an object against the wall is not hidden by it
     assert not g.sight_blocked(inside, np.array([1.55, 0.0]))
     assert g.sight_blocked(inside, np.array([1.55, 0.0]), skip_end_m=0.0)
+
+
+def test_relaxed_inflations_are_tried_largest_first() -> None:
+    """The fallbacks for a robot that reaches nothing with the full inflation squeeze
+    through the widest gap first: relaxed=k inflates by the k-th of relaxed_radii_m. A
+    monocular map's speckles leave gaps the body cannot take at the smallest clearance, and
+    a path through one of them opened and closed from one step to the next
+    (seed-107-0-003)."""
+    g = _grids()
+    _room(g)
+    lo, hi = g.to_cell(-1.5, -1.5), g.to_cell(1.5, 1.5)
+    mid = (lo[0] + hi[0]) // 2
+    g.obstacle_hits[mid - 3 : mid + 4, lo[1]] = 0  # west: 7 free cells, clearance 0.20 m
+    g.obstacle_hits[mid - 3 : mid + 3, hi[1]] = 0  # east: 6 free cells, clearance 0.15 m
+    g.version += 1
+    fmm = FMMPlanner(LocalPlannerConfig(relaxed_radii_m=(0.19, 0.14)))
+    pose = Pose2D(0.0, 0.0, 0.0)
+    west, east = g.to_cell(-1.8, 0.0), g.to_cell(1.8, 0.0)
+    full = fmm.reach_field(g, pose)
+    assert not np.isfinite(full[west]) and not np.isfinite(full[east])  # 0.21 m shuts both
+    first = fmm.reach_field(g, pose, relaxed=1)
+    assert first[west] < 2.2 and first[east] > 5.0  # out west, then round the room
+    second = fmm.reach_field(g, pose, relaxed=2)
+    assert second[west] < 2.2 and second[east] < 2.2  # straight through either gap
+    with pytest.raises(ValueError, match=r"relaxed must be 0\.\.2"):
+        fmm.traversible(g, pose, relaxed=3)
+
+
+@pytest.mark.parametrize("radii", [(0.15, 0.17), (0.25,), (0.0,)])
+def test_relaxed_radii_must_decrease_below_the_inflation(radii: tuple[float, ...]) -> None:
+    with pytest.raises(ValueError, match="relaxed_radii_m"):
+        LocalPlannerConfig(relaxed_radii_m=radii)

@@ -25,7 +25,11 @@ class LocalPlannerConfig:
     clearance_ramp_m: when positive, the path (not the travel distances the planners
     compare) is traced through a field whose speed falls from 1, at this much clearance
     beyond the inflation, to clearance_min_speed at the inflation: the shortest path hugs
-    the inflated obstacles, where a few centimetres of map or actuation error is a bump."""
+    the inflated obstacles, where a few centimetres of map or actuation error is a bump.
+    relaxed_radii_m: the clearances (meters, largest first) that the fallbacks for a robot
+    that reaches nothing with the full inflation try in turn (see traversible): a monocular
+    map's speckles leave passages the body cannot take at the smallest, and a path through
+    one opened and closed from one step to the next."""
 
     radius_m: float = 0.18
     inflation_margin_m: float = 0.03
@@ -36,13 +40,19 @@ class LocalPlannerConfig:
     reached_m: float = 0.1
     escape_radius_m: float = 0.35
     escape_clearance_m: float = 0.08
-    relaxed_radius_m: float = 0.15
+    relaxed_radii_m: tuple[float, ...] = (0.15,)
     clearance_ramp_m: float = 0.0
     clearance_min_speed: float = 0.5
 
     def __post_init__(self) -> None:
         if self.clearance_ramp_m < 0:
             raise ValueError(f"clearance_ramp_m must be >= 0, got {self.clearance_ramp_m}")
+        radii = self.relaxed_radii_m
+        full = self.radius_m + self.inflation_margin_m
+        if any(r <= 0 or r >= full for r in radii) or list(radii) != sorted(radii, reverse=True):
+            raise ValueError(
+                f"relaxed_radii_m must decrease and lie in (0, {full:.3f}) m, got {radii}"
+            )
         if not 0 < self.clearance_min_speed <= 1:
             raise ValueError(
                 f"clearance_min_speed must be in (0, 1], got {self.clearance_min_speed}"
@@ -153,16 +163,21 @@ class FMMPlanner:
         return grids.clearance_m() > c.radius_m + c.inflation_margin_m
 
     def traversible(
-        self, grids: OccupancyGrids, pose: Pose2D, relaxed: bool = False, retrace: bool = False
+        self, grids: OccupancyGrids, pose: Pose2D, relaxed: int = 0, retrace: bool = False
     ) -> np.ndarray:
-        """Where the robot's centre may go. relaxed: inflate by relaxed_radius_m instead (a
-        fallback when nothing is reachable with the full inflation); retrace: all of the path
+        """Where the robot's centre may go. relaxed: with k > 0, inflate by the k-th of
+        relaxed_radii_m instead (the fallbacks when nothing is reachable with the full
+        inflation; ValueError past the last); retrace: all of the path
         walked, collision marks or not (the last way out of a pocket: a tight doorway's
         frame, clipped on the way in, marks the path through it). The path walked is
         traversible, widened by a cell, except near collision marks when not retracing."""
         c = self.config
         clear = grids.clearance_m()
-        trav = clear > c.relaxed_radius_m if relaxed else self.standable(grids)
+        if relaxed < 0 or relaxed > len(c.relaxed_radii_m):
+            raise ValueError(
+                f"relaxed must be 0..{len(c.relaxed_radii_m)} (relaxed_radii_m), got {relaxed}"
+            )
+        trav = clear > c.relaxed_radii_m[relaxed - 1] if relaxed else self.standable(grids)
         # the path walked is traversible whatever the map says, but not where a bump since
         # showed the body cannot go: a pose that predicted a move the bump stopped put the
         # path there, and the robot pushed on into the same obstacle for dozens of steps.
@@ -193,7 +208,7 @@ class FMMPlanner:
         self,
         grids: OccupancyGrids,
         pose: Pose2D,
-        relaxed: bool = False,
+        relaxed: int = 0,
         include: np.ndarray | None = None,
         retrace: bool = False,
     ) -> np.ndarray:
