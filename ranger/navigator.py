@@ -863,6 +863,8 @@ class Navigator:
         reach = self._reach(g, pose, include=include)
         relaxed = 0  # how many of local.relaxed_radii_m the reach field has tried
         levels = len(self.config.local.relaxed_radii_m)
+        # each reset below (marks cleared, frontiers forgiven, the map loosened) may walk
+        # the relaxations again
         for _ in range(4 + 4 * levels):
             if goal_emb is not None:
                 target = self.planner.select(self._context(pose, goal_emb, reach, grids=g))

@@ -921,7 +921,7 @@ def test_a_doorway_only_the_path_walked_passes_stays_open_behind_the_robot() -> 
     g.blocked[rm - 2 : rm + 3, cm] = True  # the frame clipped in the doorway
     g.version += 1
     assert not np.isfinite(fmm.reach_field(g, pose)[outside])
-    assert not np.isfinite(fmm.reach_field(g, pose, relaxed=True)[outside])
+    assert not np.isfinite(fmm.reach_field(g, pose, relaxed=1)[outside])
     assert np.isfinite(fmm.reach_field(g, pose, retrace=True)[outside])
 
 
