@@ -154,8 +154,11 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
             approach_closer_m=0.6,
             own_margin_m=0.3 if floor_scan else nav.planner.own_margin_m,
         ),
-        # views of one object placed up to ~0.3 m apart (depth and pose error) are one object
-        objects=replace(nav.objects, overlap_voxel_m=0.25),
+        # views of one object placed up to ~0.3 m apart (depth and pose error) are one
+        # object; depth from beyond 2.5 m (where a contact seen on the floor places better,
+        # below) stands in until a nearer view: what it bled onto the furniture in front
+        # of an object stayed with it for good (seed-103-0-003)
+        objects=replace(nav.objects, overlap_voxel_m=0.25, provisional_beyond_m=2.5),
         # beyond 2.5 m a contact seen on the floor places an object better than depth does
         contact=replace(nav.contact, enabled=True, place_beyond_m=2.5 if floor_scan else None),
         floor_scan=replace(nav.floor_scan, enabled=floor_scan),

@@ -290,3 +290,43 @@ def test_boxes_vouch_for_an_object_only_so_long() -> None:
     free.note_visibility({fid}, set())
     f = free.get(fid)
     assert f is not None and (f.n_in_view, f.n_missed) == (7, 1)
+
+
+def test_a_far_depth_view_gives_way_to_nearer_views() -> None:
+    """Regression (seed-103-0-003, `rgb`): a sofa first seen by depth from 4.6 m got points
+    that plane-sweep depth bled onto the coffee table in front of it, and kept them through
+    every nearer view; 0.6 m from those, the robot stopped beside the table, 1.4 m from the
+    sofa. Depth views farther than provisional_beyond_m stand in, as ground-contact
+    stand-ins do, until a nearer view replaces them; near views still add up."""
+    far_m = get_preset("rgb").navigator.objects.provisional_beyond_m
+    assert far_m == 2.5 and get_preset("privileged").navigator.objects.provisional_beyond_m is None
+    sofa = _box_points((0, 0, 0.3), (2.0, 0.9, 0.8))
+    bled = np.vstack([sofa, _box_points((0.5, -1.0, 0.3), (1.5, -0.4, 0.45), n=80, seed=1)])
+    seat = _box_points((0, 0, 0.3), (1.0, 0.9, 0.5), seed=2)
+
+    def obs(points: np.ndarray, range_m: float, contact: bool = False) -> ObjectObservation:
+        if contact:
+            return ObjectObservation("sofa", 0.9, points, _feat(0), contact_range_m=range_m)
+        return ObjectObservation("sofa", 0.9, points, _feat(0), view_range_m=range_m)
+
+    m = ObjectMap(ObjectMapConfig(provisional_beyond_m=far_m))
+    (a,) = m.update([obs(bled, 4.6)], 0)
+    o = m.get(a)
+    assert o is not None and o.view_range_m == 4.6 and o.contact_range_m is None
+    assert m.update([obs(bled, 5.0)], 1) == [a] and o.view_range_m == 4.6  # farther: kept
+    # a nearer stand-in replaces the far depth view, which then cannot replace it back
+    assert m.update([obs(sofa, 3.0, contact=True)], 2) == [a]
+    assert o.contact_range_m == 3.0 and o.view_range_m == 3.0 and o.points[:, 1].min() > -0.01
+    assert m.update([obs(bled, 4.0)], 3) == [a] and o.points[:, 1].min() > -0.01
+    # near depth replaces any stand-in, and from then on near views add up, far ones not
+    assert m.update([obs(sofa, 1.8)], 4) == [a] and o.view_range_m is None
+    assert o.contact_range_m is None
+    assert m.update([obs(bled, 4.0)], 5) == [a] and o.points[:, 1].min() > -0.01
+    assert m.update([obs(seat + np.array([0.0, 0.0, 0.5]), 1.5)], 6) == [a]
+    assert o.n_detections == 7 and o.points[:, 2].max() > 0.95
+    # without the setting (true depth) every depth view adds up, at any range
+    m = ObjectMap()
+    m.update([obs(bled, 4.6)], 0)
+    (o,) = m
+    m.update([obs(sofa, 1.8)], 1)
+    assert o.view_range_m is None and o.points[:, 1].min() < -0.35

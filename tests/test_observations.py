@@ -76,6 +76,8 @@ def test_depth_that_bled_in_front_of_an_object_is_cut_by_the_band() -> None:
     assert len(kept.points_world) == 8 * 14 and np.allclose(ahead, 2.0, atol=1e-4)
     assert len(raw.points_world) == 8 * 18 and ahead.min() > raw.points_world[:, 0].min() + 0.9
     assert kept.contact_range_m is None and kept.label == "chair"
+    # the view's range (horizontal, meters), for the object map's far-view rule
+    assert kept.view_range_m is not None and abs(kept.view_range_m - 2.0) < 0.05
 
 
 def test_without_trusted_depth_an_object_stands_on_the_floor() -> None:

@@ -44,7 +44,13 @@ class ObjectMapConfig:
     an object that a box of its label may vouch for it (objects_under_boxes); after that
     such frames count as misses (None: no limit). Seed-100-0-004: monocular depth put
     one sofa view 3 m in front of the sofa; the real sofa's boxes, behind it, vouched for
-    it ten frames in a row as the robot walked up to it, and it stopped there."""
+    it ten frames in a row as the robot walked up to it, and it stopped there.
+    provisional_beyond_m: a depth view farther than this (horizontal meters) stands in
+    until a nearer view, as a ground-contact stand-in does, instead of adding its points
+    for good (None: every depth view adds up). Monocular depth's error grows with the
+    square of the range, and window matching bleeds an object into what stands in front
+    of it: in seed-103-0-003 a sofa's first view, from 4.6 m, put 48 points on the coffee
+    table in front of it; every nearer view kept them, and the robot stopped at the table."""
 
     w_vis: float = 0.5
     w_geo: float = 0.5
@@ -56,6 +62,7 @@ class ObjectMapConfig:
     contact_tolerance: float = 0.1
     min_visual: float = 0.75
     max_vouched_run: int | None = 4
+    provisional_beyond_m: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,7 +72,8 @@ class ObjectObservation:
     horizontal range (meters), None when they come from depth; foot_xy_m: where the
     detection's floor contact was seen (world x, y in meters), whatever placed it; None
     where the floor is not seen just below the mask (the lowest pixel of a monitor on a
-    stand is no contact)."""
+    stand is no contact). view_range_m: for depth points, the horizontal range (meters)
+    from the camera to their median."""
 
     label: str
     score: float
@@ -73,6 +81,7 @@ class ObjectObservation:
     feature: np.ndarray
     contact_range_m: float | None = None
     foot_xy_m: tuple[float, float] | None = None
+    view_range_m: float | None = None
 
 
 @dataclass(eq=False)
@@ -82,7 +91,9 @@ class MappedObject:
     since a detection was last fused into it that a box of its label vouched for. unverified: known only
     from a prior map (a contextual video), not detected live yet. contact_range_m: the
     points are a ground-contact stand-in seen from this range (meters); None once depth
-    has placed the object."""
+    has placed the object. view_range_m: the points are one view's that only stands in
+    until a nearer one (a stand-in, or depth beyond ObjectMapConfig.provisional_beyond_m),
+    seen from this range (meters); None once near depth has placed the object."""
 
     id: int
     points: np.ndarray
@@ -97,6 +108,7 @@ class MappedObject:
     last_step: int = 0
     unverified: bool = False
     contact_range_m: float | None = None
+    view_range_m: float | None = None
 
     @property
     def label(self) -> str:
@@ -214,6 +226,7 @@ class ObjectMap:
             step,
             step,
             contact_range_m=obs.contact_range_m,
+            view_range_m=self._provisional_range(obs),
         )
         return oid
 
@@ -223,35 +236,46 @@ class ObjectMap:
         obs: ObjectObservation,
         labels: Counter[str],
         n: int,
-        points: tuple[np.ndarray, float | None],
+        points: tuple[np.ndarray, float | None, float | None],
     ) -> None:
         """Merge n detections' worth of obs into best (feature weighted by counts), with
-        points (and stand-in range) as the caller chose them."""
+        points (with their stand-in and provisional ranges) as the caller chose them."""
         best.feature = normalize(best.feature * best.n_detections + obs.feature * n).astype(
             np.float32
         )
-        best.points, best.contact_range_m = points
+        best.points, best.contact_range_m, best.view_range_m = points
         best.confidence = max(best.confidence, obs.score)
         best.label_counts.update(labels)
         best.n_detections += n
 
+    def _provisional_range(self, obs: ObjectObservation) -> float | None:
+        """The range (meters) of a view whose points only stand in until a nearer view:
+        a ground-contact stand-in's, or a depth view's beyond provisional_beyond_m; None
+        for near depth."""
+        if obs.contact_range_m is not None:
+            return obs.contact_range_m
+        far = self.config.provisional_beyond_m
+        r = obs.view_range_m
+        return r if far is not None and r is not None and r > far else None
+
     def _fused_points(
         self, best: MappedObject, obs: ObjectObservation
-    ) -> tuple[np.ndarray, float | None]:
-        """Points (and stand-in range) after merging obs into best: depth over stand-ins,
-        nearer stand-ins over farther ones (their error grows with range), union of depths."""
-        mine, theirs = best.contact_range_m, obs.contact_range_m
+    ) -> tuple[np.ndarray, float | None, float | None]:
+        """Points, stand-in range and provisional range after merging obs into best:
+        near depth over provisional views (stand-ins, far depth), nearer provisional views
+        over farther ones (their error grows with range), union of near depths."""
+        mine, theirs = best.view_range_m, self._provisional_range(obs)
         if theirs is not None:
             if mine is None or theirs > mine + 0.25:
-                return best.points, mine
-            return obs.points_world, theirs
+                return best.points, best.contact_range_m, mine
+            return obs.points_world, obs.contact_range_m, theirs
         if mine is not None:
-            return obs.points_world, None
+            return obs.points_world, None, None
         c = self.config
         merged = voxel_downsample(np.vstack([best.points, obs.points_world]), c.voxel_m)
         if len(merged) > c.max_points:
             merged = merged[np.linspace(0, len(merged) - 1, c.max_points).astype(np.int64)]
-        return merged, None
+        return merged, None, None
 
     def update(self, observations: list[ObjectObservation], step: int) -> list[int]:
         """Associate and fuse; returns the object id each observation went to (-1 if too small)."""
@@ -271,7 +295,7 @@ class ObjectMap:
             # the video's drift): the first live sighting places the object in the robot's
             # own frame, where it stops, and the video's points go
             points = (
-                (obs.points_world, obs.contact_range_m)
+                (obs.points_world, obs.contact_range_m, self._provisional_range(obs))
                 if best.unverified
                 else self._fused_points(best, obs)
             )
@@ -295,7 +319,12 @@ class ObjectMap:
         for src in objects:
             pts = src.points @ T_dst_src[:3, :3].T + T_dst_src[:3, 3]
             obs = ObjectObservation(
-                src.label, src.confidence, pts, src.feature, src.contact_range_m
+                src.label,
+                src.confidence,
+                pts,
+                src.feature,
+                src.contact_range_m,
+                view_range_m=src.view_range_m,
             )
             best = self._best_match(obs)
             if best is None:
@@ -306,7 +335,7 @@ class ObjectMap:
             # an object the robot has seen keeps its own points (see update), a ground-contact
             # stand-in too: its error is a tenth of its range, the video's is its drift
             points = (
-                (best.points, best.contact_range_m)
+                (best.points, best.contact_range_m, best.view_range_m)
                 if not best.unverified
                 else self._fused_points(best, obs)
             )

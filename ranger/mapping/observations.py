@@ -118,7 +118,11 @@ class DetectionLifter:
                     )
                 ):
                     pts = point_map.world_points(T_world_cam, ms)
-                    obs.append(ObjectObservation(d.label, d.score, pts, f, None, foot_xy))
+                    cam = T_world_cam[:2, 3]
+                    rng = float(np.median(np.hypot(pts[:, 0] - cam[0], pts[:, 1] - cam[1])))
+                    obs.append(
+                        ObjectObservation(d.label, d.score, pts, f, None, foot_xy, view_range_m=rng)
+                    )
                     continue
             if foot is None or floor is None:
                 continue
