@@ -528,6 +528,11 @@ class Navigator:
             frame, dets, geo.point_map, geo.T_world_cam, geo.floor_z_m, floor_px
         )
         ids = self.objects.update(obs, self.steps)
+        if self.grids is not None:
+            cam_xy = (float(geo.T_world_cam[0, 3]), float(geo.T_world_cam[1, 3]))
+            for o in obs:
+                if o.contact_range_m is None:  # depth's points, not a stand-in's
+                    self.grids.add_detected(o.points_world, cam_xy, geo.floor_z_m)
         keep = self.steps - self.config.contact.foot_memory_steps
         self._feet = [f for f in self._feet if f.step > keep] + [
             SeenFoot(i, o.label, o.foot_xy_m, self.steps)

@@ -137,6 +137,7 @@ def _monocular(nav: NavigatorConfig, floor_scan: bool = False) -> NavigatorConfi
             max_range_m=3.0 if floor_scan else 4.0,
             stood_margin_m=0.06 if floor_scan else None,
             floor_veto=0.5 if floor_scan else None,
+            detected_depth_votes=floor_scan,
         ),
         settings=replace(
             nav.settings,

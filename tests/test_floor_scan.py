@@ -153,6 +153,32 @@ def test_floor_scans_veto_stray_depth_points_on_open_floor(veto: float | None) -
     assert g.obstacle[r - 2 : r + 3, c - 2 : c + 3].any()  # the wall's foot
 
 
+def test_depth_inside_a_detection_is_not_outvoted_by_the_floor_under_it() -> None:
+    """A table's top, over floor that the scans see between its legs, gets a point now and
+    then (3 in 3 frames): outvoted as a stray, unless the points fell inside a detection's
+    mask (GridConfig.detected_depth_votes, on in the floor-scan presets)."""
+    assert get_preset("rgb").navigator.grid.detected_depth_votes
+    assert not get_preset("privileged").navigator.grid.detected_depth_votes
+    top = np.array([[1.0, 0.5, 0.72]])
+    for detected in (False, True):
+        cfg = GridConfig(min_hits=3, floor_veto=0.5, detected_depth_votes=detected)
+        g = OccupancyGrids(cfg, (0.0, 0.0))
+        scan = floor_scan(wall_mask(2.5), INTR, level_pose(), 0.0, FloorScanConfig())
+        for _ in range(10):
+            g.integrate_floor_scan(scan)
+        for _ in range(3):
+            g.integrate(_depth_points(top))
+            g.add_detected(top, (0.0, 0.0), 0.0)
+        assert g.floor_passes[g.to_cell(1.0, 0.5)] == 10
+        assert g.obstacle[g.to_cell(1.0, 0.5)] == detected
+    # a detection's points on the floor, or beyond the depth range, are not counted
+    low, far = np.array([[1.5, -0.5, 0.05]]), np.array([[5.5, 0.0, 0.5]])
+    for _ in range(3):
+        g.add_detected(np.vstack([low, far]), (0.0, 0.0), 0.0)
+    assert g.detected_hits[g.to_cell(1.5, -0.5)] == 0 and g.detected_hits[g.to_cell(5.5, 0.0)] == 0
+    assert g.detected_hits[g.to_cell(1.0, 0.5)] == 3
+
+
 def test_where_the_robot_stands_is_no_obstacle() -> None:
     g = _grid()
     scan = FloorScan(

@@ -36,7 +36,12 @@ class GridConfig:
     patch matched wrong): over one episode (scene 4 ep 0, true pose) those cells had a
     median 5 points against 42 scans that saw floor there, the real obstacles' 9 points
     against 4 scans; 0.5 dropped 96% of the stray cells and 29% of the real ones, which
-    the floor scan's feet and the bumps still map."""
+    the floor scan's feet and the bumps still map. detected_depth_votes: depth points
+    that fell inside a detection's mask (add_detected) are not outvoted: the floor a scan
+    sees under a chair's seat or a table's top is free, the seat or the top is not. In
+    four held-out `rgb` episodes this kept 38-128 more cells per episode, 61% of them
+    within 0.1 m of a real obstacle (chairs and tables the most); the tables stay thin
+    (one episode's explored table cells: 5% obstacle without, 7% with)."""
 
     resolution_m: float = 0.05
     size_m: float = 40.0
@@ -48,6 +53,7 @@ class GridConfig:
     floor_min_hits: int = 2
     stood_margin_m: float | None = None
     floor_veto: float | None = None
+    detected_depth_votes: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,6 +80,8 @@ class OccupancyGrids:
         half = n * config.resolution_m / 2
         self.origin_xy = (center_xy[0] - half, center_xy[1] - half)
         self.obstacle_hits = np.zeros(self.shape, dtype=np.int32)
+        # those of the depth points that fell inside a detection's mask (add_detected)
+        self.detected_hits = np.zeros(self.shape, dtype=np.int32)
         # floor scans: how often one ended in a cell (an obstacle's foot) or passed through it
         self.floor_hits = np.zeros(self.shape, dtype=np.int32)
         self.floor_passes = np.zeros(self.shape, dtype=np.int32)
@@ -209,8 +217,12 @@ class OccupancyGrids:
 
     def _outvoted(self, flat_cells: np.ndarray, veto: float) -> np.ndarray:
         """Which of the cells (flat indices) have fewer depth points than veto times the
-        floor scans that passed through them."""
-        return self.obstacle_hits.flat[flat_cells] < veto * self.floor_passes.flat[flat_cells]
+        floor scans that passed through them (and, with detected_depth_votes, fewer than
+        min_hits of them inside detections)."""
+        out = self.obstacle_hits.flat[flat_cells] < veto * self.floor_passes.flat[flat_cells]
+        if self.config.detected_depth_votes:
+            out &= self.detected_hits.flat[flat_cells] < self.config.min_hits
+        return out
 
     @property
     def floor_obstacle(self) -> np.ndarray:
@@ -361,6 +373,22 @@ class OccupancyGrids:
         self.known_free[r0 : r1 + 1, c0 : c1 + 1] |= fan
         self.explored[r0 : r1 + 1, c0 : c1 + 1] |= fan
         self._grow(r0, c0, r1, c1)
+
+    def add_detected(
+        self, points_world: np.ndarray, cam_xy: tuple[float, float], floor_z_m: float
+    ) -> None:
+        """Depth points (N, 3, world meters) seen from cam_xy that fell inside a detection's
+        mask: those in the obstacle band and range count as detected (see
+        GridConfig.detected_depth_votes; integrate counted them as obstacle hits)."""
+        c = self.config
+        if not c.detected_depth_votes or len(points_world) == 0:
+            return
+        h = points_world[:, 2] - floor_z_m
+        rng = np.hypot(points_world[:, 0] - cam_xy[0], points_world[:, 1] - cam_xy[1])
+        keep = (h > c.obstacle_band_m[0]) & (h < c.obstacle_band_m[1]) & (rng <= c.max_range_m)
+        rows, cols, inside = self.cells_of(points_world[keep])
+        np.add.at(self.detected_hits, (rows[inside], cols[inside]), 1)
+        self.version += 1
 
     def integrate_floor_scan(self, scan: FloorScan) -> None:
         """Add a floor scan: free floor up to each ray's end (a cell short of an obstacle's
