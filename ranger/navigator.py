@@ -111,7 +111,9 @@ class NavigatorSettings:
     target's step budget ran out); retrace_max_bumps: once nothing else is reachable, a
     find() retraces the path walked, collision marks or not (a tight doorway the robot came
     through took bumps, and their marks closed it behind it), until it has bumped this many
-    times more (0: it never retraces)."""
+    times more, or three times in a row (0: it never retraces). Seed-103-0-004, `rgb`:
+    the way back along the path walked ran between a kitchen counter and a table, 0.5 m
+    apart, and the robot spent all twelve bumps on the counter without moving."""
 
     perceive_every_frame: bool = True
     vocabulary: tuple[str, ...] = ()
@@ -454,6 +456,10 @@ class Navigator:
             self._blocked_in_row += 1
             if self._retrace:
                 self._retrace_bumps += 1
+                if self._blocked_in_row >= 3:
+                    # three in a row where it stands: the path walked is shut here, not
+                    # clipped, and the bumps left would all be spent on this one spot
+                    self._retrace_bumps = self.config.settings.retrace_max_bumps
         elif self._last_action == Action.MOVE_FORWARD:
             self._blocked_in_row = 0
         if self._attacher.pending and geo.tracking_ok:

@@ -223,6 +223,28 @@ def test_a_second_bump_in_a_row_marks_the_front_arc(text: MiniLMTextEncoder) -> 
     assert counts[0] == 1 and counts[1] >= 6  # the arc: 0.36 m of the body's front
 
 
+def test_three_bumps_in_a_row_end_the_retrace(text: MiniLMTextEncoder) -> None:
+    """Regression (seed-103-0-004, seed-8-0-003, `rgb`): retracing the path walked, which
+    ignores collision marks, the robot pushed into a kitchen counter twelve times without
+    moving (every bump that the retrace allows). Three in a row where it stands end it."""
+    world = SimWorld(box_room_scene((1.2, 1.2, 2.5)), SimConfig(camera=CameraConfig(160, 120)))
+    env = SimEnv(world, seed=0)
+    env.reset(AgentState(0.3, 0.6, math.pi))  # facing the wall at x = 0, 0.12 m off the body
+    nav = build_sim_navigator(get_preset("privileged"), env, text)
+    nav.look()
+    nav._retrace = True  # as _loosen_map sets it when nothing else is reachable
+    limit = nav.config.settings.retrace_max_bumps
+    assert limit > 3
+    retracing = []
+    for _ in range(3):
+        env.act(Action.MOVE_FORWARD)
+        nav._last_action = Action.MOVE_FORWARD  # as the loop does after acting
+        nav._observe()
+        retracing.append(nav._retrace_bumps < limit)
+    assert env.privileged.collisions == 3
+    assert retracing == [True, True, False]
+
+
 @pytest.mark.parametrize("stuck_min_hits", [(), (10,)])
 def test_a_robot_boxed_in_by_weak_depth_hits_plans_on_stronger_evidence(
     world: SimWorld, text: MiniLMTextEncoder, stuck_min_hits: tuple[int, ...]
